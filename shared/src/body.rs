@@ -1,0 +1,29 @@
+//! What a robot's sensors report about another body: a robot, the virtual
+//! leader or a β-agent look the same (SPEC §2).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Position p, heading θ and pseudo-velocities (v, ω) of a sensed body.
+///
+/// Plain `#[repr(C)]` data: it is sent as is, zero-copy, inside neighbourhood
+/// messages, so that an agent process and the in-process engine feed the
+/// control law the very same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[repr(C)]
+pub struct Body {
+    pub p: [f64; 2],
+    pub theta: f64,
+    pub v: f64,
+    pub omega: f64,
+}
+
+impl Body {
+    pub fn of_robot(s: &crate::model::RobotState) -> Self {
+        Self {
+            p: [s.x, s.y],
+            theta: s.theta,
+            v: s.v,
+            omega: s.omega,
+        }
+    }
+}

@@ -1,0 +1,220 @@
+//! The robot model: kinematics (4-7), reduced dynamics (4-8)–(4-10), computed
+//! torque (5-2), and one classic RK4 step with the torque held (SPEC §5).
+
+use crate::params::RobotParams;
+
+/// Wheel torques τ = [τ_R, τ_L] \[N m\].
+pub type Torque = [f64; 2];
+
+/// Full state of one robot: configuration q = [x, y, θ, φ_R, φ_L] and
+/// pseudo-velocities v_p = [v, ω].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RobotState {
+    /// Position of the centre of mass C \[m\].
+    pub x: f64,
+    pub y: f64,
+    /// Heading θ \[rad\], not wrapped (it integrates ω continuously).
+    pub theta: f64,
+    /// Wheel angles φ_R, φ_L \[rad\].
+    pub phi_r: f64,
+    pub phi_l: f64,
+    /// Linear speed v of A \[m/s\].
+    pub v: f64,
+    /// Yaw rate ω \[rad/s\].
+    pub omega: f64,
+}
+
+impl RobotState {
+    pub fn p(&self) -> [f64; 2] {
+        [self.x, self.y]
+    }
+
+    fn to_array(self) -> [f64; 7] {
+        [
+            self.x, self.y, self.theta, self.phi_r, self.phi_l, self.v, self.omega,
+        ]
+    }
+
+    fn from_array(a: [f64; 7]) -> Self {
+        Self {
+            x: a[0],
+            y: a[1],
+            theta: a[2],
+            phi_r: a[3],
+            phi_l: a[4],
+            v: a[5],
+            omega: a[6],
+        }
+    }
+
+    /// Whether every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.to_array().iter().all(|c| c.is_finite())
+    }
+
+    /// Kinetic energy ½ v_pᵀ M̃ v_p.
+    pub fn kinetic_energy(&self, params: &RobotParams) -> f64 {
+        let mm = params.mass_matrix();
+        0.5 * (mm[0] * self.v * self.v + mm[1] * self.omega * self.omega)
+    }
+}
+
+/// Time derivative of the state under torque `tau`: kinematics (4-7) and the
+/// reduced dynamics `M̃ v̇_p + Ṽ(ω) v_p = B̃ τ` (4-8)–(4-10).
+pub fn derivative(s: &RobotState, tau: Torque, p: &RobotParams) -> RobotState {
+    let (sin, cos) = s.theta.sin_cos();
+    let mm = p.mass_matrix();
+    let md = p.m * p.d;
+    // B̃ τ = (1/R) [τ_R + τ_L, L (τ_R − τ_L)]   (4-10)
+    let b1 = (tau[0] + tau[1]) / p.wheel_radius;
+    let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius;
+    // Ṽ(ω) v_p = [−m d ω², m d ω v]
+    RobotState {
+        x: s.v * cos - p.d * s.omega * sin,
+        y: s.v * sin + p.d * s.omega * cos,
+        theta: s.omega,
+        phi_r: (s.v + p.half_axle * s.omega) / p.wheel_radius,
+        phi_l: (s.v - p.half_axle * s.omega) / p.wheel_radius,
+        v: (b1 + md * s.omega * s.omega) / mm[0],
+        omega: (b2 - md * s.omega * s.v) / mm[1],
+    }
+}
+
+/// Computed-torque feedback (5-2): `τ = B̃⁻¹ (M̃ u + Ṽ(ω) v_p)`, so that with the
+/// exact model v̇_p = u.
+pub fn computed_torque(u: [f64; 2], v: f64, omega: f64, p: &RobotParams) -> Torque {
+    let mm = p.mass_matrix();
+    let md = p.m * p.d;
+    let w1 = mm[0] * u[0] - md * omega * omega;
+    let w2 = mm[1] * u[1] + md * omega * v;
+    // B̃⁻¹ = R [[1/2, 1/(2L)], [1/2, −1/(2L)]]
+    let r = p.wheel_radius;
+    let l2 = 2.0 * p.half_axle;
+    [r * (0.5 * w1 + w2 / l2), r * (0.5 * w1 - w2 / l2)]
+}
+
+fn axpy(a: [f64; 7], k: [f64; 7], h: f64) -> [f64; 7] {
+    let mut o = a;
+    for i in 0..7 {
+        o[i] += h * k[i];
+    }
+    o
+}
+
+/// One classic RK4 step of length `h` with `tau` held constant over the step
+/// (zero-order hold, SPEC §5).
+pub fn rk4_step(s: &RobotState, tau: Torque, h: f64, p: &RobotParams) -> RobotState {
+    rk4_step_with(s, h, |st| derivative(st, tau, p))
+}
+
+/// One classic RK4 step of a state with an arbitrary right-hand side (used for
+/// continuous-time control, where the torque is re-evaluated in every stage).
+pub fn rk4_step_with(
+    s: &RobotState,
+    h: f64,
+    mut f: impl FnMut(&RobotState) -> RobotState,
+) -> RobotState {
+    let y = s.to_array();
+    let k1 = f(s).to_array();
+    let k2 = f(&RobotState::from_array(axpy(y, k1, 0.5 * h))).to_array();
+    let k3 = f(&RobotState::from_array(axpy(y, k2, 0.5 * h))).to_array();
+    let k4 = f(&RobotState::from_array(axpy(y, k3, h))).to_array();
+    let mut o = y;
+    for i in 0..7 {
+        o[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+    RobotState::from_array(o)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn computed_torque_gives_commanded_acceleration() {
+        let p = RobotParams::default();
+        for &(v, w, u) in &[
+            (0.0, 0.0, [1.0, -2.0]),
+            (1.3, -0.7, [0.4, 0.9]),
+            (-2.0, 3.0, [-5.0, 0.1]),
+        ] {
+            let s = RobotState {
+                x: 1.0,
+                y: 2.0,
+                theta: 0.3,
+                v,
+                omega: w,
+                ..Default::default()
+            };
+            let tau = computed_torque(u, v, w, &p);
+            let ds = derivative(&s, tau, &p);
+            assert!((ds.v - u[0]).abs() < 1e-12, "{} vs {}", ds.v, u[0]);
+            assert!((ds.omega - u[1]).abs() < 1e-12, "{} vs {}", ds.omega, u[1]);
+        }
+    }
+
+    #[test]
+    fn kinematics_of_the_centre_of_mass() {
+        let p = RobotParams::default();
+        let s = RobotState {
+            theta: 0.0,
+            v: 1.0,
+            omega: 2.0,
+            ..Default::default()
+        };
+        let ds = derivative(&s, [0.0, 0.0], &p);
+        assert_eq!(ds.x, 1.0);
+        assert!((ds.y - p.d * 2.0).abs() < 1e-15);
+        assert_eq!(ds.theta, 2.0);
+        assert!((ds.phi_r - (1.0 + 0.4) / 0.08).abs() < 1e-12);
+        assert!((ds.phi_l - (1.0 - 0.4) / 0.08).abs() < 1e-12);
+    }
+
+    #[test]
+    fn zero_torque_conserves_kinetic_energy() {
+        let p = RobotParams::default();
+        let mut s = RobotState {
+            v: 1.5,
+            omega: 2.5,
+            ..Default::default()
+        };
+        let e0 = s.kinetic_energy(&p);
+        let mut max_rel: f64 = 0.0;
+        for _ in 0..1000 {
+            s = rk4_step(&s, [0.0, 0.0], 0.01, &p);
+            max_rel = max_rel.max(((s.kinetic_energy(&p) - e0) / e0).abs());
+        }
+        // the dynamics exchange energy between v and ω (Ṽ is skew), so the
+        // motion is non-trivial, yet the energy must stay put
+        assert!(max_rel < 1e-6, "relative energy drift {max_rel}");
+        assert!((s.v - 1.5).abs() > 1e-3 || (s.omega - 2.5).abs() > 1e-3);
+    }
+
+    #[test]
+    fn rk4_is_fourth_order() {
+        // ω̇ = 0, v̇ = 0 with constant torque zero: a circle; compare with the
+        // exact position after 1 s at two step sizes.
+        let p = RobotParams {
+            d: 0.0,
+            ..Default::default()
+        };
+        let exact = |t: f64| -> [f64; 2] { [(t).sin(), 1.0 - (t).cos()] };
+        let run = |h: f64| {
+            let mut s = RobotState {
+                v: 1.0,
+                omega: 1.0,
+                ..Default::default()
+            };
+            let n = (1.0 / h).round() as usize;
+            for _ in 0..n {
+                s = rk4_step(&s, [0.0, 0.0], h, &p);
+            }
+            let e = exact(1.0);
+            ((s.x - e[0]).powi(2) + (s.y - e[1]).powi(2)).sqrt()
+        };
+        let e1 = run(0.1);
+        let e2 = run(0.05);
+        let order = (e1 / e2).log2();
+        assert!(order > 3.5 && order < 4.5, "observed order {order}");
+    }
+}

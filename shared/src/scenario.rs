@@ -1,0 +1,623 @@
+//! Scenario files (TOML): the thesis's runs (SPEC §6) and generated ones.
+//!
+//! Every parameter is named as in SPEC.md. A file is parsed into
+//! [`ScenarioFile`] (the text's shape, unknown keys refused) and then resolved
+//! and validated into a [`Scenario`] (everything concrete, ready to run).
+
+use crate::beta::{BetaVelocity, Obstacle};
+use crate::control::{Algorithm, Gains, Law};
+use crate::leader::{LeaderProfile, LeaderSpec};
+use crate::metrics::ConnectivityMeasure;
+use crate::model::RobotState;
+use crate::params::RobotParams;
+use crate::potential::{Apf, Apf1Argument, Apf2Bound};
+use crate::random::SplitMix64;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// What the file says, as written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// A name for the run (default: the file's stem).
+    #[serde(default)]
+    pub name: Option<String>,
+    pub algorithm: Algorithm,
+    /// Simulated time \[s\].
+    pub duration: f64,
+    /// Integration and control step h \[s\] (thesis T_s = 0.01).
+    #[serde(default = "default_step")]
+    pub step: f64,
+    #[serde(default)]
+    pub robot: RobotParams,
+    pub network: Network,
+    #[serde(default)]
+    pub links: LinksCfg,
+    pub apf: ApfCfg,
+    pub gains: Gains,
+    #[serde(default)]
+    pub reading: Reading,
+    #[serde(default)]
+    pub guard: Guard,
+    #[serde(default)]
+    pub random: Option<RandomCfg>,
+    #[serde(default)]
+    pub leader: Option<LeaderSpec>,
+    #[serde(default)]
+    pub obstacles: Vec<Obstacle>,
+    #[serde(default)]
+    pub robots: Vec<RobotInit>,
+    #[serde(default)]
+    pub lattice: Option<Lattice>,
+}
+
+fn default_step() -> f64 {
+    0.01
+}
+
+/// The proximity network (SPEC §2).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Network {
+    /// Sensing radius R_s \[m\].
+    #[serde(rename = "R_s")]
+    pub r_s: f64,
+    /// ε of the σ-norm.
+    #[serde(default = "default_epsilon")]
+    pub epsilon: f64,
+}
+
+fn default_epsilon() -> f64 {
+    0.2
+}
+
+/// Link hysteresis Δ (SPEC §2 **[decision]**; 0 = the literal proximity graph).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinksCfg {
+    #[serde(default = "default_hysteresis")]
+    pub hysteresis: f64,
+}
+
+impl Default for LinksCfg {
+    fn default() -> Self {
+        Self {
+            hysteresis: default_hysteresis(),
+        }
+    }
+}
+
+fn default_hysteresis() -> f64 {
+    0.3
+}
+
+/// Which potential, and its parameters (SPEC §3).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApfCfg {
+    /// `apf1` (Definition 5) or `apf2` (Definition 6).
+    pub kind: ApfKind,
+    /// APF-1: clearance r_t between bodies \[m\].
+    #[serde(default)]
+    pub r_t: Option<f64>,
+    /// APF-1: Q > 0 (c = R²/Q).
+    #[serde(rename = "Q", default)]
+    pub q: Option<f64>,
+    /// APF-1: `euclidean` **[decision]** or `sigma` (literal).
+    #[serde(default)]
+    pub argument: Apf1Argument,
+    /// APF-2: `sigma` (R_σ = ‖R_s‖_σ) or `metres` (literal R_s).
+    #[serde(default)]
+    pub bound: Apf2Bound,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ApfKind {
+    Apf1,
+    Apf2,
+}
+
+/// Switches between the SPEC decisions (defaults) and the literal thesis.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reading {
+    /// Wrap heading differences into (−π, π] **[decision]**.
+    #[serde(default = "yes")]
+    pub heading_wrap: bool,
+    /// Multiply the navigation term of (7-3) by Σ_j a_ij (literal); default off.
+    #[serde(default)]
+    pub navigation_degree_factor: bool,
+    /// β-agent velocity: `tangential` **[decision]** or `scaled`.
+    #[serde(default)]
+    pub beta_velocity: BetaVelocity,
+    /// C(t) from the Laplacian **[decision]** or the literal adjacency rank.
+    #[serde(default)]
+    pub connectivity: ConnectivityMeasure,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for Reading {
+    fn default() -> Self {
+        Self {
+            heading_wrap: true,
+            navigation_degree_factor: false,
+            beta_velocity: BetaVelocity::default(),
+            connectivity: ConnectivityMeasure::default(),
+        }
+    }
+}
+
+/// Divergence guard: the run stops when a speed or yaw rate passes these.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Guard {
+    #[serde(default = "hundred")]
+    pub max_speed: f64,
+    #[serde(default = "hundred")]
+    pub max_yaw_rate: f64,
+}
+
+fn hundred() -> f64 {
+    100.0
+}
+
+impl Default for Guard {
+    fn default() -> Self {
+        Self {
+            max_speed: 100.0,
+            max_yaw_rate: 100.0,
+        }
+    }
+}
+
+/// Seeded random initial conditions (generator: [`SplitMix64`]).
+///
+/// Draw order, per robot in id order: the heading (when `headings`), then the
+/// x and y jitter (when `position_jitter` > 0).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomCfg {
+    pub seed: u64,
+    /// Replace every robot's heading by a uniform draw in (−π, π].
+    #[serde(default = "yes")]
+    pub headings: bool,
+    /// Add a uniform offset in [−j, j) to each coordinate \[m\].
+    #[serde(default)]
+    pub position_jitter: f64,
+}
+
+/// One robot's initial state.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotInit {
+    pub id: u32,
+    pub p: [f64; 2],
+    #[serde(default)]
+    pub theta: Option<f64>,
+    #[serde(default)]
+    pub v: f64,
+    #[serde(default)]
+    pub omega: f64,
+}
+
+/// N robots on a square lattice (for scale runs); headings from `[random]`.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Lattice {
+    pub n: u32,
+    pub spacing: f64,
+    #[serde(default)]
+    pub origin: [f64; 2],
+}
+
+/// A resolved, validated scenario.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub name: String,
+    pub file: ScenarioFile,
+    pub algorithm: Algorithm,
+    pub step: f64,
+    /// Number of steps K: the run logs t_0 … t_K.
+    pub steps: u64,
+    pub params: RobotParams,
+    pub r_s: f64,
+    pub epsilon: f64,
+    pub hysteresis: f64,
+    pub law: Law,
+    pub reading: Reading,
+    pub guard: Guard,
+    /// Robot ids (from 1), in the order of `initial`.
+    pub ids: Vec<u32>,
+    pub initial: Vec<RobotState>,
+    pub leader: Option<LeaderProfile>,
+    pub obstacles: Vec<Obstacle>,
+}
+
+/// Why a scenario was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("cannot read scenario file {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: `{key}`: {message}")]
+    Invalid {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
+}
+
+impl Scenario {
+    /// Reads, parses and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_str(&text, path)
+    }
+
+    /// Parses and validates scenario text; `path` names it in errors.
+    pub fn from_str(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        let stem = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "scenario".into());
+        Self::resolve(file, &stem).map_err(|(key, message)| ScenarioError::Invalid {
+            path: path.to_owned(),
+            key,
+            message,
+        })
+    }
+
+    /// Resolves a parsed file into a runnable scenario.
+    pub fn resolve(file: ScenarioFile, default_name: &str) -> Result<Self, (String, String)> {
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        macro_rules! positive {
+            ($key:expr, $v:expr) => {
+                if !($v.is_finite() && $v > 0.0) {
+                    return bad(
+                        $key,
+                        format!("must be a positive finite number, got {}", $v),
+                    );
+                }
+            };
+        }
+        macro_rules! finite {
+            ($key:expr, $v:expr) => {
+                if !$v.is_finite() {
+                    return bad($key, format!("must be finite, got {}", $v));
+                }
+            };
+        }
+        let p = file.robot;
+        positive!("robot.m", p.m);
+        positive!("robot.I", p.inertia);
+        positive!("robot.I_w", p.wheel_inertia);
+        positive!("robot.L", p.half_axle);
+        positive!("robot.R", p.wheel_radius);
+        if !(p.d.is_finite() && p.d >= 0.0) {
+            return bad("robot.d", format!("must be ≥ 0 and finite, got {}", p.d));
+        }
+        if let Some(rb) = p.r_b {
+            positive!("robot.r_b", rb);
+        }
+        positive!("duration", file.duration);
+        positive!("step", file.step);
+        let steps_f = (file.duration / file.step).round();
+        if ((steps_f * file.step) - file.duration).abs() > 1e-9 * file.duration.max(1.0) {
+            return bad(
+                "duration",
+                format!(
+                    "must be a whole number of steps ({} / {} is not)",
+                    file.duration, file.step
+                ),
+            );
+        }
+        if steps_f > 1e9 {
+            return bad("duration", "more than 10⁹ steps".into());
+        }
+        let r_s = file.network.r_s;
+        positive!("network.R_s", r_s);
+        positive!("network.epsilon", file.network.epsilon);
+        let eps = file.network.epsilon;
+        let delta = file.links.hysteresis;
+        if !(delta.is_finite() && delta >= 0.0 && delta < r_s) {
+            return bad(
+                "links.hysteresis",
+                format!("Δ must satisfy 0 ≤ Δ < R_s = {r_s}, got {delta}"),
+            );
+        }
+        let g = file.gains;
+        for (k, v) in [
+            ("gains.gamma_phi", g.gamma_phi),
+            ("gains.gamma_v", g.gamma_v),
+            ("gains.gamma_omega", g.gamma_omega),
+            ("gains.gamma_theta", g.gamma_theta),
+            ("gains.gamma_rt", g.gamma_rt),
+            ("gains.gamma_rn", g.gamma_rn),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("must be ≥ 0 and finite, got {v}"));
+            }
+        }
+        positive!("guard.max_speed", file.guard.max_speed);
+        positive!("guard.max_yaw_rate", file.guard.max_yaw_rate);
+
+        let apf = match file.apf.kind {
+            ApfKind::Apf1 => {
+                let Some(r_t) = file.apf.r_t else {
+                    return bad("apf.r_t", "APF-1 needs the clearance r_t".into());
+                };
+                let Some(q) = file.apf.q else {
+                    return bad("apf.Q", "APF-1 needs Q".into());
+                };
+                positive!("apf.r_t", r_t);
+                positive!("apf.Q", q);
+                if 2.0 * p.half_axle + r_t >= r_s {
+                    return bad(
+                        "apf.r_t",
+                        format!(
+                            "the collision-free distance 2L + r_t = {} must be below R_s = {r_s}",
+                            2.0 * p.half_axle + r_t
+                        ),
+                    );
+                }
+                Apf::apf1(r_t, q, r_s, p.half_axle, eps, file.apf.argument)
+            }
+            ApfKind::Apf2 => {
+                if file.apf.r_t.is_some() || file.apf.q.is_some() {
+                    return bad("apf", "r_t and Q belong to APF-1; APF-2 has none".into());
+                }
+                Apf::apf2(r_s, eps, file.apf.bound)
+            }
+        };
+
+        // robots
+        let mut inits: Vec<RobotInit> = file.robots.clone();
+        if let Some(lat) = file.lattice {
+            if !inits.is_empty() {
+                return bad(
+                    "lattice",
+                    "give either [lattice] or [[robots]], not both".into(),
+                );
+            }
+            if lat.n == 0 {
+                return bad("lattice.n", "needs at least one robot".into());
+            }
+            positive!("lattice.spacing", lat.spacing);
+            finite!("lattice.origin", lat.origin[0]);
+            finite!("lattice.origin", lat.origin[1]);
+            let side = (lat.n as f64).sqrt().ceil() as u32;
+            for k in 0..lat.n {
+                let (cx, cy) = (k % side, k / side);
+                inits.push(RobotInit {
+                    id: k + 1,
+                    p: [
+                        lat.origin[0] + cx as f64 * lat.spacing,
+                        lat.origin[1] + cy as f64 * lat.spacing,
+                    ],
+                    theta: Some(0.0),
+                    v: 0.0,
+                    omega: 0.0,
+                });
+            }
+        }
+        if inits.is_empty() {
+            return bad("robots", "the scenario has no robot (N = 0)".into());
+        }
+        inits.sort_by_key(|r| r.id);
+        for w in inits.windows(2) {
+            if w[0].id == w[1].id {
+                return bad("robots.id", format!("robot id {} appears twice", w[0].id));
+            }
+        }
+        if inits[0].id == 0 {
+            return bad("robots.id", "robot ids start at 1".into());
+        }
+        let random_headings = file.random.map(|r| r.headings).unwrap_or(false);
+        let mut rng = file.random.map(|r| SplitMix64::new(r.seed));
+        let jitter = file.random.map(|r| r.position_jitter).unwrap_or(0.0);
+        if !(jitter.is_finite() && jitter >= 0.0) {
+            return bad(
+                "random.position_jitter",
+                format!("must be ≥ 0, got {jitter}"),
+            );
+        }
+        let mut initial = Vec::with_capacity(inits.len());
+        for r in &inits {
+            let key = format!("robots[id={}]", r.id);
+            for c in [r.p[0], r.p[1], r.v, r.omega] {
+                if !c.is_finite() {
+                    return bad(&key, format!("non-finite initial value {c}"));
+                }
+            }
+            let mut s = RobotState {
+                x: r.p[0],
+                y: r.p[1],
+                theta: r.theta.unwrap_or(0.0),
+                v: r.v,
+                omega: r.omega,
+                ..Default::default()
+            };
+            if let Some(g) = rng.as_mut() {
+                if random_headings {
+                    s.theta = g.heading();
+                }
+                if jitter > 0.0 {
+                    s.x += g.symmetric(jitter);
+                    s.y += g.symmetric(jitter);
+                }
+            }
+            if r.theta.is_none() && !random_headings && file.lattice.is_none() {
+                return bad(
+                    &format!("{key}.theta"),
+                    "missing heading (give theta, or [random] headings = true)".into(),
+                );
+            }
+            if !s.theta.is_finite() {
+                return bad(&format!("{key}.theta"), "non-finite heading".into());
+            }
+            initial.push(s);
+        }
+
+        let leader = match (file.algorithm.has_leader(), file.leader) {
+            (true, None) => {
+                return bad(
+                    "leader",
+                    format!("algorithm `{:?}` needs a [leader] table", file.algorithm)
+                        .to_lowercase(),
+                )
+            }
+            (false, Some(_)) => {
+                return bad(
+                    "leader",
+                    "algorithm `flocking` has no leader; remove [leader]".into(),
+                )
+            }
+            (_, l) => l,
+        };
+        if let Some(l) = leader {
+            for (k, v) in [
+                ("leader.p", l.p[0]),
+                ("leader.p", l.p[1]),
+                ("leader.theta", l.theta),
+                ("leader.v", l.v),
+                ("leader.omega", l.omega),
+            ] {
+                finite!(k, v);
+            }
+        }
+        for (k, o) in file.obstacles.iter().enumerate() {
+            let key = format!("obstacles[{k}]");
+            finite!(&format!("{key}.centre"), o.centre[0]);
+            finite!(&format!("{key}.centre"), o.centre[1]);
+            positive!(&format!("{key}.radius"), o.radius);
+        }
+
+        let law = Law {
+            apf,
+            gains: g,
+            epsilon: eps,
+            heading_wrap: file.reading.heading_wrap,
+            navigation_degree_factor: file.reading.navigation_degree_factor,
+            params: p,
+        };
+        Ok(Scenario {
+            name: file
+                .name
+                .clone()
+                .unwrap_or_else(|| default_name.to_string()),
+            algorithm: file.algorithm,
+            step: file.step,
+            steps: steps_f as u64,
+            params: p,
+            r_s,
+            epsilon: eps,
+            hysteresis: delta,
+            law,
+            reading: file.reading,
+            guard: file.guard,
+            ids: inits.iter().map(|r| r.id).collect(),
+            initial,
+            leader: leader.map(LeaderProfile::Constant),
+            obstacles: file.obstacles.clone(),
+            file,
+        })
+    }
+
+    pub fn n(&self) -> usize {
+        self.initial.len()
+    }
+
+    /// Simulated time of step k.
+    pub fn time(&self, k: u64) -> f64 {
+        k as f64 * self.step
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MINI: &str = r#"
+algorithm = "flocking"
+duration = 1.0
+[network]
+R_s = 3.0
+[apf]
+kind = "apf1"
+r_t = 0.05
+Q = 20000.0
+[gains]
+gamma_phi = 1.0
+gamma_v = 2.0
+gamma_omega = 2.0
+gamma_theta = 2.0
+[[robots]]
+id = 2
+p = [1.0, 0.0]
+theta = 0.5
+[[robots]]
+id = 1
+p = [0.0, 0.0]
+theta = 0.1
+"#;
+
+    #[test]
+    fn parses_with_defaults_and_sorts_ids() {
+        let s = Scenario::from_str(MINI, Path::new("mini.toml")).unwrap();
+        assert_eq!(s.name, "mini");
+        assert_eq!(s.ids, vec![1, 2]);
+        assert_eq!(s.initial[0].theta, 0.1);
+        assert_eq!(s.steps, 100);
+        assert_eq!(s.hysteresis, 0.3);
+        assert_eq!(s.params, RobotParams::default());
+    }
+
+    #[test]
+    fn refuses_unknown_keys_and_bad_values() {
+        let e = Scenario::from_str(
+            &MINI.replace("R_s = 3.0", "R_s = 3.0\nfoo = 1"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("foo"), "{e}");
+        let e = Scenario::from_str(&MINI.replace("R_s = 3.0", "R_s = 0.3"), Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("links.hysteresis") || e.contains("apf.r_t"),
+            "{e}"
+        );
+        let e = Scenario::from_str(&MINI.replace("id = 2", "id = 1"), Path::new("x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("twice"), "{e}");
+    }
+
+    #[test]
+    fn seeded_headings_are_reproducible() {
+        let t = format!("{MINI}\n[random]\nseed = 42\n");
+        let a = Scenario::from_str(&t, Path::new("a.toml")).unwrap();
+        let b = Scenario::from_str(&t, Path::new("a.toml")).unwrap();
+        assert_eq!(a.initial, b.initial);
+        assert_ne!(a.initial[0].theta, 0.1);
+        let c =
+            Scenario::from_str(&t.replace("seed = 42", "seed = 43"), Path::new("a.toml")).unwrap();
+        assert_ne!(a.initial[0].theta, c.initial[0].theta);
+    }
+}

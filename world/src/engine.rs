@@ -1,0 +1,298 @@
+//! The world: the physical state of every robot, the robot links, the
+//! leader and the obstacles, and the pipeline that steps them.
+//!
+//! One step k, in order (the same for the in-process engine and the world
+//! process, which differ only in who computes the torques):
+//! 1. [`World::sense`]: update the links at t_k and build every robot's
+//!    neighbourhood (what it sees);
+//! 2. the controllers turn each neighbourhood into a torque;
+//! 3. [`World::integrate`]: one RK4 step with the torques held (ZOH).
+
+use flock::beta::Obstacle;
+use flock::body::Body;
+use flock::control::{Algorithm, View};
+use flock::grid::dist;
+use flock::leader::LeaderProfile;
+use flock::links::Links;
+use flock::model::{rk4_step, RobotState, Torque};
+use flock::scenario::Scenario;
+
+/// What a neighbour is (the agent cannot tell; the world and the metrics can).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NeighbourKind {
+    /// A linked robot, by index.
+    Robot(u32),
+    /// The virtual leader.
+    Leader,
+    /// The β-agent of obstacle k.
+    Beta(u32),
+}
+
+/// Every robot's neighbourhood at one step, stored flat.
+#[derive(Debug, Clone, Default)]
+pub struct Neighbourhoods {
+    offsets: Vec<usize>,
+    bodies: Vec<Body>,
+    kinds: Vec<NeighbourKind>,
+}
+
+impl Neighbourhoods {
+    pub fn bodies(&self, i: usize) -> &[Body] {
+        &self.bodies[self.offsets[i]..self.offsets[i + 1]]
+    }
+    pub fn kinds(&self, i: usize) -> &[NeighbourKind] {
+        &self.kinds[self.offsets[i]..self.offsets[i + 1]]
+    }
+    pub fn max_len(&self) -> usize {
+        self.offsets
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .max()
+            .unwrap_or(0)
+    }
+}
+
+/// Why the world stopped a run early.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Divergence {
+    /// Time at which the offending value appeared \[s\].
+    pub t: f64,
+    pub step: u64,
+    /// Robot id (from 1).
+    pub robot: u32,
+    pub quantity: String,
+    pub value: f64,
+    pub bound: Option<f64>,
+}
+
+impl std::fmt::Display for Divergence {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.bound {
+            Some(b) => write!(
+                f,
+                "diverged at t = {} s (robot {}): {} = {} exceeds the bound {}",
+                self.t, self.robot, self.quantity, self.value, b
+            ),
+            None => write!(
+                f,
+                "diverged at t = {} s (robot {}): {} is not finite",
+                self.t, self.robot, self.quantity
+            ),
+        }
+    }
+}
+
+/// The physical world of one run.
+pub struct World {
+    pub scenario: Scenario,
+    /// Step index k of the current state.
+    pub k: u64,
+    /// Robot states at t_k, in scenario order (index i ↔ id `scenario.ids[i]`).
+    pub robots: Vec<RobotState>,
+    /// Whether robot i is still part of the world.
+    pub active: Vec<bool>,
+    pub links: Links,
+    /// The leader's state at t_k, when the scenario has one.
+    pub leader: Option<Body>,
+    /// Edges of G(0), for the "every initial edge kept" metric.
+    pub initial_edges: Vec<(usize, usize)>,
+    nb: Neighbourhoods,
+    points: Vec<[f64; 2]>,
+    sensed: bool,
+}
+
+impl World {
+    pub fn new(scenario: Scenario) -> Self {
+        let robots = scenario.initial.clone();
+        let n = robots.len();
+        let leader = scenario.leader.map(|l| l.state_at(0.0, scenario.params.d));
+        World {
+            k: 0,
+            active: vec![true; n],
+            links: Links::default(),
+            leader,
+            initial_edges: Vec::new(),
+            nb: Neighbourhoods::default(),
+            points: robots.iter().map(|r| r.p()).collect(),
+            robots,
+            sensed: false,
+            scenario,
+        }
+    }
+
+    pub fn n(&self) -> usize {
+        self.robots.len()
+    }
+
+    /// Simulated time t_k.
+    pub fn t(&self) -> f64 {
+        self.scenario.time(self.k)
+    }
+
+    /// Whether the last step has been reached (t_k = duration).
+    pub fn finished(&self) -> bool {
+        self.k >= self.scenario.steps
+    }
+
+    /// The leader's profile, for whoever computes the leader in-process.
+    pub fn leader_profile(&self) -> Option<LeaderProfile> {
+        self.scenario.leader
+    }
+
+    /// Sets the leader's state at t_k (from the leader process, or from the
+    /// profile in the in-process engine).
+    pub fn set_leader(&mut self, b: Body) {
+        self.leader = Some(b);
+    }
+
+    /// Step 1: update the links at t_k and build every neighbourhood.
+    /// `pair` sees every robot pair closer than R_s (for the metrics).
+    pub fn sense(&mut self, pair: impl FnMut(usize, usize, f64)) {
+        for (p, r) in self.points.iter_mut().zip(&self.robots) {
+            *p = r.p();
+        }
+        let active = &self.active;
+        let act = |i: usize| active[i];
+        if !self.sensed {
+            let sc = &self.scenario;
+            // t = 0: every pair closer than R_s is linked
+            self.links = Links::initial(&self.points, sc.r_s, sc.hysteresis, act);
+            self.initial_edges = self.links.edges().collect();
+            let mut pair = pair;
+            self.links
+                .grid()
+                .for_each_pair_within(&self.points, sc.r_s, |i, j, d| pair(i, j, d));
+            self.sensed = true;
+        } else {
+            self.links.update(&self.points, act, pair);
+        }
+        self.build_neighbourhoods();
+    }
+
+    fn build_neighbourhoods(&mut self) {
+        let sc = &self.scenario;
+        let nb = &mut self.nb;
+        nb.offsets.clear();
+        nb.bodies.clear();
+        nb.kinds.clear();
+        nb.offsets.push(0);
+        let leader_seen = sc.algorithm.has_leader();
+        for i in 0..self.robots.len() {
+            if self.active[i] {
+                let me = &self.robots[i];
+                // order: linked robots by index, the leader, the β-agents
+                for &j in self.links.neighbours(i) {
+                    nb.bodies.push(Body::of_robot(&self.robots[j as usize]));
+                    nb.kinds.push(NeighbourKind::Robot(j));
+                }
+                if let (true, Some(l)) = (leader_seen, self.leader) {
+                    if dist(me.p(), l.p) < sc.r_s {
+                        nb.bodies.push(l);
+                        nb.kinds.push(NeighbourKind::Leader);
+                    }
+                }
+                for (k, o) in sc.obstacles.iter().enumerate() {
+                    let b = o.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
+                    if dist(me.p(), b.p) < sc.r_s {
+                        nb.bodies.push(b);
+                        nb.kinds.push(NeighbourKind::Beta(k as u32));
+                    }
+                }
+            }
+            nb.offsets.push(nb.bodies.len());
+        }
+    }
+
+    pub fn neighbourhoods(&self) -> &Neighbourhoods {
+        &self.nb
+    }
+
+    /// What robot i sees at t_k (valid after [`World::sense`]).
+    pub fn view(&self, i: usize) -> View<'_> {
+        View {
+            own: Body::of_robot(&self.robots[i]),
+            neighbours: self.nb.bodies(i),
+            leader_broadcast: self.leader_broadcast(),
+        }
+    }
+
+    /// The leader's position as broadcast to every robot (algorithm 3).
+    pub fn leader_broadcast(&self) -> Option<[f64; 2]> {
+        match self.scenario.algorithm {
+            Algorithm::Obstacle => self.leader.map(|l| l.p),
+            _ => None,
+        }
+    }
+
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.scenario.obstacles
+    }
+
+    /// Checks torques before they are logged or applied.
+    pub fn check_torques(&self, torques: &[Torque]) -> Option<Divergence> {
+        for (i, tau) in torques.iter().enumerate() {
+            if self.active[i] && !(tau[0].is_finite() && tau[1].is_finite()) {
+                return Some(Divergence {
+                    t: self.t(),
+                    step: self.k,
+                    robot: self.scenario.ids[i],
+                    quantity: "torque".into(),
+                    value: f64::NAN,
+                    bound: None,
+                });
+            }
+        }
+        None
+    }
+
+    /// Step 3: one RK4 step of every robot with its torque held (ZOH), then
+    /// the divergence guard. On divergence the state is left at t_k.
+    pub fn integrate(&mut self, torques: &[Torque]) -> Result<(), Divergence> {
+        let sc = &self.scenario;
+        let h = sc.step;
+        let next: Vec<RobotState> = self
+            .robots
+            .iter()
+            .zip(torques)
+            .zip(&self.active)
+            .map(|((s, &tau), &a)| {
+                if a {
+                    rk4_step(s, tau, h, &sc.params)
+                } else {
+                    *s
+                }
+            })
+            .collect();
+        let t = sc.time(self.k + 1);
+        for (i, s) in next.iter().enumerate() {
+            if !self.active[i] {
+                continue;
+            }
+            let id = sc.ids[i];
+            let div = |quantity: &str, value: f64, bound: Option<f64>| Divergence {
+                t,
+                step: self.k + 1,
+                robot: id,
+                quantity: quantity.into(),
+                value,
+                bound,
+            };
+            if !s.is_finite() {
+                return Err(div("state", f64::NAN, None));
+            }
+            if s.v.abs() > sc.guard.max_speed {
+                return Err(div("speed |v| [m/s]", s.v.abs(), Some(sc.guard.max_speed)));
+            }
+            if s.omega.abs() > sc.guard.max_yaw_rate {
+                return Err(div(
+                    "yaw rate |ω| [rad/s]",
+                    s.omega.abs(),
+                    Some(sc.guard.max_yaw_rate),
+                ));
+            }
+        }
+        self.robots = next;
+        self.k += 1;
+        Ok(())
+    }
+}

@@ -1,0 +1,13 @@
+//! The world: the engine that owns and steps the physical state, the
+//! metrics, the output files, and the command-line front of the `world`
+//! binary.
+
+pub mod engine;
+pub mod generate;
+pub mod observe;
+pub mod output;
+pub mod run;
+pub mod signal;
+
+pub use engine::World;
+pub use run::{run, Controllers, InProcess};

@@ -1,0 +1,316 @@
+//! The metrics of SPEC §7 at every step, and the run's summary.
+
+use crate::engine::{Divergence, NeighbourKind, World};
+use flock::angle::wrap;
+use flock::body::Body;
+use flock::metrics::{
+    adjacency_rank_connectivity, cohesive_radius, components, flock_consensus, leader_consensus,
+    relative_connectivity, ConnectivityMeasure, ConsensusErrors, SettleTime,
+};
+use flock::sigma::sigma_norm;
+use serde::Serialize;
+
+/// Consensus tolerance of the summary (SPEC: every error below 0.01).
+pub const CONSENSUS_TOL: f64 = 0.01;
+
+/// The metrics at one step (one row of `metrics.csv`).
+#[derive(Debug, Clone, Serialize)]
+pub struct StepMetrics {
+    pub t: Stamp,
+    /// Relative connectivity C(t).
+    pub connectivity: f64,
+    pub components: usize,
+    pub edges: usize,
+    /// Whether every edge of G(0) is still a link.
+    pub g0_kept: bool,
+    /// Cohesive radius R(t) \[m\].
+    pub cohesive_radius: f64,
+    pub err_v: f64,
+    pub err_omega: f64,
+    pub err_theta: f64,
+    pub leader_err_v: Option<f64>,
+    pub leader_err_omega: Option<f64>,
+    pub leader_err_theta: Option<f64>,
+    /// Minimum robot–robot distance (empty when no pair is within R_s and N
+    /// is too large for an exhaustive search).
+    pub min_distance: Option<f64>,
+    /// Minimum robot centre to obstacle surface distance.
+    pub min_clearance: Option<f64>,
+    /// Pairs (robot–robot or robot–obstacle) in collision now.
+    pub collisions: usize,
+    /// The energy-like Lyapunov function V(t) ((5-8), (6-9), (D-2)).
+    pub lyapunov: f64,
+}
+
+/// A simulated time that prints with the step's decimals (0.07, not
+/// 0.07000000000000001).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stamp(pub f64, pub u8);
+
+impl Stamp {
+    pub fn new(t: f64, step: f64) -> Self {
+        Stamp(t, crate::output::t_decimals(step) as u8)
+    }
+}
+
+impl std::fmt::Display for Stamp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:.*}", self.1 as usize, self.0)
+    }
+}
+
+impl Serialize for Stamp {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// Accumulates the per-step metrics into the summary.
+#[derive(Debug)]
+pub struct Observer {
+    pair_min: f64,
+    pair_collisions: Vec<(u32, u32)>,
+    colliding: Vec<(u32, u32)>,
+    pub summary: Summary,
+    flock_settle: SettleTime,
+    leader_settle: SettleTime,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub algorithm: u32,
+    pub mode: String,
+    pub robots: usize,
+    /// Number of steps logged (t_0 … t_last).
+    pub steps_logged: u64,
+    pub t_end: f64,
+    pub completed: bool,
+    pub min_connectivity: f64,
+    pub g0_edges: usize,
+    pub g0_kept: bool,
+    pub min_pair_distance: Option<f64>,
+    pub min_obstacle_clearance: Option<f64>,
+    /// Onsets of collisions (a pair entering collision counts once).
+    pub collisions: u64,
+    /// Steps at which some pair was in collision.
+    pub collision_steps: u64,
+    pub max_cohesive_radius: f64,
+    pub final_consensus: Option<ConsensusErrors>,
+    pub final_leader_consensus: Option<ConsensusErrors>,
+    /// Time after which every flock consensus error stays below 0.01.
+    pub consensus_time: Option<f64>,
+    /// Time after which every error against the leader stays below 0.01.
+    pub leader_consensus_time: Option<f64>,
+    pub non_finite: bool,
+    pub diverged: Option<Divergence>,
+    pub wall_seconds: f64,
+}
+
+impl Observer {
+    pub fn new(world: &World, mode: &str) -> Self {
+        let sc = &world.scenario;
+        Observer {
+            pair_min: f64::INFINITY,
+            pair_collisions: Vec::new(),
+            colliding: Vec::new(),
+            flock_settle: SettleTime::default(),
+            leader_settle: SettleTime::default(),
+            summary: Summary {
+                scenario: sc.name.clone(),
+                algorithm: sc.algorithm.number(),
+                mode: mode.to_string(),
+                robots: world.n(),
+                steps_logged: 0,
+                t_end: 0.0,
+                completed: false,
+                min_connectivity: f64::INFINITY,
+                g0_edges: 0,
+                g0_kept: true,
+                min_pair_distance: None,
+                min_obstacle_clearance: None,
+                collisions: 0,
+                collision_steps: 0,
+                max_cohesive_radius: 0.0,
+                final_consensus: None,
+                final_leader_consensus: None,
+                consensus_time: None,
+                leader_consensus_time: None,
+                non_finite: false,
+                diverged: None,
+                wall_seconds: 0.0,
+            },
+        }
+    }
+
+    /// Takes one robot pair closer than R_s (called from [`World::sense`]).
+    pub fn pair(&mut self, i: usize, j: usize, d: f64, collision_distance: f64) {
+        if d < self.pair_min {
+            self.pair_min = d;
+        }
+        if d < collision_distance {
+            self.pair_collisions.push((i as u32, j as u32));
+        }
+    }
+
+    /// The metrics of the step just sensed; folds them into the summary.
+    pub fn observe(&mut self, w: &World) -> StepMetrics {
+        let sc = &w.scenario;
+        let n = w.n();
+        let r_b = sc.params.body_radius();
+        let act: Vec<usize> = (0..n).filter(|&i| w.active[i]).collect();
+        let comps = components(n, &w.active, w.links.edges());
+        let connectivity = match sc.reading.connectivity {
+            ConnectivityMeasure::Laplacian => relative_connectivity(act.len(), comps),
+            ConnectivityMeasure::Adjacency => {
+                let idx: std::collections::HashMap<usize, usize> =
+                    act.iter().enumerate().map(|(a, &i)| (i, a)).collect();
+                let e: Vec<(usize, usize, f64)> = w
+                    .links
+                    .edges()
+                    .map(|(i, j)| {
+                        let pij = [w.robots[i].x - w.robots[j].x, w.robots[i].y - w.robots[j].y];
+                        (idx[&i], idx[&j], sigma_norm(pij, sc.epsilon))
+                    })
+                    .collect();
+                adjacency_rank_connectivity(act.len(), &e)
+            }
+        };
+        let g0_kept = w
+            .initial_edges
+            .iter()
+            .all(|&(i, j)| w.links.are_linked(i, j));
+        let bodies: Vec<Body> = act.iter().map(|&i| Body::of_robot(&w.robots[i])).collect();
+        let radius = cohesive_radius(bodies.iter().map(|b| b.p));
+        let fc = flock_consensus(bodies.iter());
+        let lc = w.leader.map(|l| leader_consensus(bodies.iter(), &l));
+
+        // minimum distance: the pairs within R_s came from `pair`; when there
+        // were none, search exhaustively while that is cheap
+        let mut min_distance = self.pair_min;
+        if !min_distance.is_finite() && act.len() >= 2 && act.len() <= 2000 {
+            for (a, &i) in act.iter().enumerate() {
+                for &j in &act[a + 1..] {
+                    min_distance =
+                        min_distance.min(flock::grid::dist(w.robots[i].p(), w.robots[j].p()));
+                }
+            }
+        }
+        // obstacles
+        let mut min_clear = f64::INFINITY;
+        let mut now: Vec<(u32, u32)> = std::mem::take(&mut self.pair_collisions);
+        for &i in &act {
+            for (k, o) in sc.obstacles.iter().enumerate() {
+                let c = o.clearance(w.robots[i].p());
+                min_clear = min_clear.min(c);
+                if c < r_b {
+                    // obstacle k as node n + k
+                    now.push((i as u32, (n + k) as u32));
+                }
+            }
+        }
+        now.sort_unstable();
+        let onsets = now
+            .iter()
+            .filter(|p| self.colliding.binary_search(p).is_err())
+            .count() as u64;
+        let collisions = now.len();
+        self.colliding = now;
+
+        let lyapunov = lyapunov(w);
+        let m = StepMetrics {
+            t: Stamp::new(w.t(), w.scenario.step),
+            connectivity,
+            components: comps,
+            edges: w.links.edge_count(),
+            g0_kept,
+            cohesive_radius: radius,
+            err_v: fc.v,
+            err_omega: fc.omega,
+            err_theta: fc.theta,
+            leader_err_v: lc.map(|e| e.v),
+            leader_err_omega: lc.map(|e| e.omega),
+            leader_err_theta: lc.map(|e| e.theta),
+            min_distance: min_distance.is_finite().then_some(min_distance),
+            min_clearance: min_clear.is_finite().then_some(min_clear),
+            collisions,
+            lyapunov,
+        };
+        self.pair_min = f64::INFINITY;
+
+        let s = &mut self.summary;
+        s.steps_logged += 1;
+        s.t_end = m.t.0;
+        s.min_connectivity = s.min_connectivity.min(connectivity);
+        s.g0_edges = w.initial_edges.len();
+        s.g0_kept &= g0_kept;
+        if let Some(d) = m.min_distance {
+            s.min_pair_distance = Some(s.min_pair_distance.map_or(d, |x: f64| x.min(d)));
+        }
+        if let Some(c) = m.min_clearance {
+            s.min_obstacle_clearance = Some(s.min_obstacle_clearance.map_or(c, |x: f64| x.min(c)));
+        }
+        s.collisions += onsets;
+        if collisions > 0 {
+            s.collision_steps += 1;
+        }
+        s.max_cohesive_radius = s.max_cohesive_radius.max(radius);
+        s.final_consensus = Some(fc);
+        s.final_leader_consensus = lc;
+        self.flock_settle
+            .observe(m.t.0, fc.all_below(CONSENSUS_TOL));
+        s.consensus_time = self.flock_settle.time();
+        if let Some(e) = lc {
+            self.leader_settle
+                .observe(m.t.0, e.all_below(CONSENSUS_TOL));
+            s.leader_consensus_time = self.leader_settle.time();
+        }
+        m
+    }
+
+    pub fn diverged(&mut self, d: Divergence) {
+        self.summary.non_finite |= d.bound.is_none();
+        self.summary.diverged = Some(d);
+    }
+}
+
+/// V(t) = Σ_links φ + Σ_i Σ_{leader, β-agents} φ + ½ Σ_i |ṽ_p,i|² +
+/// ½ γ_θ θ̃ᵀ H θ̃, with ṽ, θ̃ relative to the leader where there is one
+/// ((5-8), (6-9), (D-2)).
+pub fn lyapunov(w: &World) -> f64 {
+    let sc = &w.scenario;
+    let law = &sc.law;
+    let nb = w.neighbourhoods();
+    let (v0, om0, th0) = w
+        .leader
+        .map_or((0.0, 0.0, 0.0), |l| (l.v, l.omega, l.theta));
+    let dth = |a: f64| if law.heading_wrap { wrap(a) } else { a };
+    let mut v = 0.0;
+    for i in 0..w.n() {
+        if !w.active[i] {
+            continue;
+        }
+        let me = &w.robots[i];
+        for (b, k) in nb.bodies(i).iter().zip(nb.kinds(i)) {
+            let pij = [me.x - b.p[0], me.y - b.p[1]];
+            let phi = law.apf.phi_of(pij);
+            let a = sigma_norm(pij, law.epsilon);
+            match *k {
+                NeighbourKind::Robot(j) => {
+                    if (j as usize) > i {
+                        v += phi;
+                        v += 0.5 * law.gains.gamma_theta * a * dth(me.theta - b.theta).powi(2);
+                    }
+                }
+                NeighbourKind::Leader => {
+                    v += phi;
+                    v += 0.5 * law.gains.gamma_theta * a * dth(me.theta - th0).powi(2);
+                }
+                NeighbourKind::Beta(_) => v += phi,
+            }
+        }
+        v += 0.5 * ((me.v - v0).powi(2) + (me.omega - om0).powi(2));
+    }
+    v
+}

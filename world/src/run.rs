@@ -1,0 +1,187 @@
+//! The loop of a run: sense → controllers → observe → log → integrate.
+//!
+//! Who computes the torques is the only thing that differs between the
+//! in-process engine and the world process: [`Controllers`].
+
+use crate::engine::World;
+use crate::observe::{Observer, Summary};
+use crate::output::RunOutput;
+use anyhow::Result;
+use flock::body::Body;
+use flock::control::torque;
+use flock::model::Torque;
+use std::time::Instant;
+
+/// The source of every robot's torque (and of the leader's state) at a step.
+pub trait Controllers {
+    /// The leader's state at t_k (called before sensing).
+    fn leader(&mut self, w: &World) -> Result<Option<Body>>;
+    /// Fills `torques[i]` for every active robot from the world's
+    /// neighbourhoods at t_k. Entries of robots without a fresh torque keep
+    /// their previous value (zero-order hold).
+    fn torques(&mut self, w: &World, torques: &mut [Torque]) -> Result<()>;
+    /// Called once after the last step (tell the processes to stop, …).
+    fn finish(&mut self, _w: &World) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Every controller called in this process, from the same pure function the
+/// agent processes use.
+#[derive(Debug, Default)]
+pub struct InProcess;
+
+impl Controllers for InProcess {
+    fn leader(&mut self, w: &World) -> Result<Option<Body>> {
+        Ok(w.leader_profile()
+            .map(|p| p.state_at(w.t(), w.scenario.params.d)))
+    }
+
+    fn torques(&mut self, w: &World, torques: &mut [Torque]) -> Result<()> {
+        let law = &w.scenario.law;
+        for (i, tau) in torques.iter_mut().enumerate() {
+            if w.active[i] {
+                *tau = torque(law, &w.view(i));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What a caller sees of a run in progress.
+pub trait Progress {
+    fn step(&mut self, _w: &World) {}
+}
+
+impl Progress for () {}
+
+/// How a run ended.
+#[derive(Debug)]
+pub struct Outcome {
+    pub summary: Summary,
+}
+
+impl Outcome {
+    /// Exit code of the command: 0 completed, 3 diverged, 130 interrupted.
+    pub fn exit_code(&self) -> i32 {
+        if self.summary.diverged.is_some() {
+            3
+        } else if !self.summary.completed {
+            130
+        } else {
+            0
+        }
+    }
+}
+
+/// Runs the world to its end (or its divergence, or `stop`).
+pub fn run(
+    mut world: World,
+    ctl: &mut dyn Controllers,
+    out: &mut RunOutput,
+    mode: &str,
+    progress: &mut dyn Progress,
+    stop: &dyn Fn() -> bool,
+) -> Result<Outcome> {
+    let start = Instant::now();
+    let mut obs = Observer::new(&world, mode);
+    let mut torques: Vec<Torque> = vec![[0.0, 0.0]; world.n()];
+    let collision_distance = 2.0 * world.scenario.params.body_radius();
+    let result = (|| -> Result<()> {
+        loop {
+            if let Some(l) = ctl.leader(&world)? {
+                world.set_leader(l);
+            }
+            world.sense(|i, j, d| obs.pair(i, j, d, collision_distance));
+            ctl.torques(&world, &mut torques)?;
+            if let Some(d) = world.check_torques(&torques) {
+                obs.diverged(d);
+                return Ok(());
+            }
+            let m = obs.observe(&world);
+            out.step(&world, &torques, &m)?;
+            progress.step(&world);
+            if world.finished() {
+                obs.summary.completed = true;
+                return Ok(());
+            }
+            if stop() {
+                return Ok(());
+            }
+            if let Err(d) = world.integrate(&torques) {
+                obs.diverged(d);
+                return Ok(());
+            }
+        }
+    })();
+    // whatever happened, keep what was simulated
+    obs.summary.wall_seconds = start.elapsed().as_secs_f64();
+    let fin = ctl.finish(&world);
+    out.finish(&obs.summary)?;
+    result?;
+    fin?;
+    Ok(Outcome {
+        summary: obs.summary,
+    })
+}
+
+/// A short human summary of a run.
+pub fn describe(s: &Summary) -> String {
+    let f = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v:.4}"));
+    let t = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2} s"));
+    let mut o = String::new();
+    use std::fmt::Write;
+    let status = if let Some(d) = &s.diverged {
+        format!("DIVERGED: {d}")
+    } else if s.completed {
+        "completed".into()
+    } else {
+        "stopped early".into()
+    };
+    writeln!(
+        o,
+        "{} (algorithm {}, {} robots, {}): {status}, t_end = {:.2} s, {} steps logged in {:.2} s wall",
+        s.scenario, s.algorithm, s.robots, s.mode, s.t_end, s.steps_logged, s.wall_seconds
+    )
+    .ok();
+    writeln!(
+        o,
+        "  connectivity: min C(t) = {:.3}; G(0) edges kept: {} ({} edges)",
+        s.min_connectivity,
+        if s.g0_kept { "yes" } else { "NO" },
+        s.g0_edges
+    )
+    .ok();
+    writeln!(
+        o,
+        "  collisions: {} (min pair distance {} m, min obstacle clearance {} m); max cohesive radius {:.3} m",
+        s.collisions,
+        f(s.min_pair_distance),
+        f(s.min_obstacle_clearance),
+        s.max_cohesive_radius
+    )
+    .ok();
+    if let Some(c) = s.final_consensus {
+        writeln!(
+            o,
+            "  consensus: final errors v {:.2e}, ω {:.2e}, θ {:.2e}; all below 0.01 from {}",
+            c.v,
+            c.omega,
+            c.theta,
+            t(s.consensus_time)
+        )
+        .ok();
+    }
+    if let Some(c) = s.final_leader_consensus {
+        writeln!(
+            o,
+            "  against the leader: v {:.2e}, ω {:.2e}, θ {:.2e}; all below 0.01 from {}",
+            c.v,
+            c.omega,
+            c.theta,
+            t(s.leader_consensus_time)
+        )
+        .ok();
+    }
+    o
+}

@@ -2,6 +2,31 @@
 //! finding every pair closer than R_s costs O(N) for a flock of bounded density.
 
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiplicative hasher for cell keys (the default SipHash costs more
+/// than the distance tests it serves).
+#[derive(Default, Clone, Copy)]
+pub struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_i64(&mut self, i: i64) {
+        self.write_u64(i as u64);
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+type CellMap = HashMap<(i64, i64), (u32, u32), BuildHasherDefault<CellHasher>>;
 
 /// Points bucketed by cell; rebuilt each step (cheap: one sort).
 #[derive(Debug, Default, Clone)]
@@ -10,7 +35,7 @@ pub struct Grid {
     /// Point indices sorted by (cell, index).
     order: Vec<u32>,
     /// Cell → range in `order`.
-    cells: HashMap<(i64, i64), (u32, u32)>,
+    cells: CellMap,
     /// The occupied cells in sorted order (iteration order is deterministic).
     runs: Vec<((i64, i64), u32, u32)>,
     keys: Vec<(i64, i64)>,

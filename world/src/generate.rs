@@ -10,11 +10,12 @@ pub struct LatticeOptions {
     /// Number of robots N.
     #[arg(long)]
     pub n: u32,
-    /// Lattice spacing [m] (below R_s − Δ = 2.7 m keeps the lattice linked).
-    #[arg(long, default_value_t = 2.0)]
+    /// Lattice spacing [m]: below R_s − Δ = 2.7 m links the sides; above R_s/√2 leaves
+    /// the diagonals unlinked (a link born near R_s gets a huge APF-1 kick).
+    #[arg(long, default_value_t = 2.4)]
     pub spacing: f64,
     /// Uniform position jitter [m] on each coordinate.
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = 0.1)]
     pub jitter: f64,
     /// Seed of the headings and the jitter.
     #[arg(long, default_value_t = 1)]

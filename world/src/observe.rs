@@ -92,6 +92,8 @@ pub struct Summary {
     pub g0_kept: bool,
     pub min_pair_distance: Option<f64>,
     pub min_obstacle_clearance: Option<f64>,
+    /// When the minimum obstacle clearance was reached \[s\].
+    pub min_obstacle_clearance_t: Option<f64>,
     /// Onsets of collisions (a pair entering collision counts once).
     pub collisions: u64,
     /// Steps at which some pair was in collision.
@@ -130,6 +132,7 @@ impl Observer {
                 g0_kept: true,
                 min_pair_distance: None,
                 min_obstacle_clearance: None,
+                min_obstacle_clearance_t: None,
                 collisions: 0,
                 collision_steps: 0,
                 max_cohesive_radius: 0.0,
@@ -249,7 +252,10 @@ impl Observer {
             s.min_pair_distance = Some(s.min_pair_distance.map_or(d, |x: f64| x.min(d)));
         }
         if let Some(c) = m.min_clearance {
-            s.min_obstacle_clearance = Some(s.min_obstacle_clearance.map_or(c, |x: f64| x.min(c)));
+            if s.min_obstacle_clearance.is_none_or(|x| c < x) {
+                s.min_obstacle_clearance = Some(c);
+                s.min_obstacle_clearance_t = Some(m.t.0);
+            }
         }
         s.collisions += onsets;
         if collisions > 0 {

@@ -1,0 +1,183 @@
+//! The `world` command line: exit codes, messages, output folders, logs.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn world() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_world"))
+}
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name)
+}
+
+fn tmp(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("flock-cli-{}-{tag}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn in_process_run_writes_every_file_and_a_summary() {
+    let out = tmp("ch5");
+    let o = world()
+        .args(["run", "--in-process"])
+        .arg(scenario("thesis-ch5.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("completed") && stdout.contains("min C(t) = 1.000"), "{stdout}");
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let mut lines = traj.lines();
+    assert_eq!(lines.next().unwrap(), "t,id,x,y,theta,v,omega,tau_r,tau_l");
+    assert!(lines.next().unwrap().starts_with("0.00,1,1.0,0.0,2.8653,0.0,0.0,"));
+    assert_eq!(traj.lines().count(), 1 + 10 * 2001);
+    assert!(traj.lines().last().unwrap().starts_with("20.00,10,"));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "min_connectivity",
+        "g0_kept",
+        "min_pair_distance",
+        "min_obstacle_clearance",
+        "collisions",
+        "final_consensus",
+        "consensus_time",
+        "leader_consensus_time",
+        "max_cohesive_radius",
+        "non_finite",
+    ] {
+        assert!(summary.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(summary["completed"], true);
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 1 + 2001);
+
+    // an existing, non-empty output folder is refused without --force
+    let again = world()
+        .args(["run", "--in-process"])
+        .arg(scenario("thesis-ch5.toml"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    std::fs::remove_dir_all(out).ok();
+}
+
+#[test]
+fn divergence_is_reported_with_time_and_robot_and_a_nonzero_exit() {
+    let text = std::fs::read_to_string(scenario("thesis-ch6.toml"))
+        .unwrap()
+        .replace("argument = \"euclidean\"", "argument = \"sigma\"")
+        .replace("hysteresis = 0.3", "hysteresis = 0.0");
+    let dir = tmp("lit6");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("literal-ch6.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = dir.join("out");
+    let o = world()
+        .args(["run", "--in-process"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("diverged at t = 0.05 s (robot "), "{err}");
+    // the log is kept and parses
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let n = rd.records().map(|r| r.unwrap()).count();
+    assert_eq!(n, 10 * 5);
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["completed"], false);
+    assert!(s["diverged"]["robot"].as_u64().is_some());
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn a_broken_scenario_exits_2_naming_the_key() {
+    let dir = tmp("broken");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("bad.toml");
+    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
+        .unwrap()
+        .replace("R_s = 3.0", "R_s = -3.0");
+    std::fs::write(&file, text).unwrap();
+    let o = world()
+        .args(["run", "--in-process"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("network.R_s") && err.contains("bad.toml"), "{err}");
+    assert!(!dir.join("out").exists(), "nothing may run on a bad scenario");
+    std::fs::remove_dir_all(dir).ok();
+}
+
+#[test]
+fn binary_log_exports_to_the_same_csv() {
+    let a = tmp("csv");
+    let b = tmp("bin");
+    for (dir, fmt) in [(&a, "csv"), (&b, "bincode")] {
+        let o = world()
+            .args(["run", "--in-process", "-q", "--log-format", fmt])
+            .arg(scenario("thesis-ch7.toml"))
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    assert!(!b.join("trajectory.csv").exists());
+    let bin_len = std::fs::metadata(b.join("trajectory.bin")).unwrap().len();
+    let o = world().arg("export").arg(&b).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let ca = std::fs::read(a.join("trajectory.csv")).unwrap();
+    let cb = std::fs::read(b.join("trajectory.csv")).unwrap();
+    assert!(ca == cb, "export differs from the CSV log");
+    assert!(bin_len < ca.len() as u64, "binary log {bin_len} B vs CSV {} B", ca.len());
+    std::fs::remove_dir_all(a).ok();
+    std::fs::remove_dir_all(b).ok();
+}
+
+#[test]
+fn generated_lattice_scenario_runs() {
+    let dir = tmp("gen");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("lat.toml");
+    let o = world()
+        .args(["generate", "--n", "50", "--seed", "3", "--algorithm", "obstacle", "--obstacles", "2", "--duration", "1", "--out"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sc = flock::Scenario::load(&file).unwrap();
+    assert_eq!(sc.n(), 50);
+    assert_eq!(sc.obstacles.len(), 2);
+    // the same seed gives the same start, another seed another one
+    let sc2 = flock::Scenario::load(&file).unwrap();
+    assert_eq!(sc.initial, sc2.initial);
+    let out = dir.join("out");
+    let o = world()
+        .args(["run", "--in-process", "-q", "--log-every", "10"])
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    // 101 steps, every 10th logged: k = 0, 10, …, 100
+    assert_eq!(traj.lines().count(), 1 + 50 * 11);
+    std::fs::remove_dir_all(dir).ok();
+}

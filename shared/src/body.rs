@@ -9,6 +9,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// messages, so that an agent process and the in-process engine feed the
 /// control law the very same bits.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::Body::v1")]
 #[repr(C)]
 pub struct Body {
     pub p: [f64; 2],

@@ -13,6 +13,7 @@ pub mod leader;
 pub mod links;
 pub mod metrics;
 pub mod model;
+pub mod msg;
 pub mod params;
 pub mod potential;
 pub mod random;

@@ -1,0 +1,269 @@
+//! Messages between the world, the agents and the leader.
+//!
+//! Fixed-layout `#[repr(C)]` plain data, sent zero-copy through iceoryx2 (no
+//! serialisation on the hot path). Every message carries the step number,
+//! the sender's id and CLOCK_MONOTONIC timestamps.
+//!
+//! Layout guard: each type has an iceoryx2 type name ending in the message
+//! version, and iceoryx2 compares type name, size and alignment when a
+//! process opens a service: a process built from another layout is refused
+//! (`IncompatibleTypes`) instead of misreading the bytes. Bump
+//! [`MESSAGE_VERSION`] and the `::vN` suffixes together when a layout changes.
+
+use crate::body::Body;
+use crate::control::{Gains, Law};
+use crate::params::RobotParams;
+use crate::potential::{Apf, Apf1Argument};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Version of the message layouts below.
+pub const MESSAGE_VERSION: u32 = 1;
+
+/// Sender id of the world.
+pub const WORLD_ID: u32 = 0;
+/// Sender id (and wake-up event id) of the leader; robots are 1 … N.
+pub const LEADER_ID: u32 = 0;
+
+/// What the world asks of a process with a message.
+pub mod command {
+    /// Compute and answer for this step.
+    pub const STEP: u32 = 0;
+    /// The run is over: exit.
+    pub const STOP: u32 = 1;
+}
+
+/// CLOCK_MONOTONIC in nanoseconds (shared by the processes of one host).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the timespec we own.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The control law's parameters as plain data, so that an agent needs
+/// nothing but its id and the run name (and is restartable at any moment).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::WireLaw::v1")]
+#[repr(C)]
+pub struct WireLaw {
+    /// 1: APF-1 on the distance, 2: APF-1 on the σ-norm, 3: APF-2.
+    pub apf_kind: u32,
+    pub heading_wrap: u32,
+    pub navigation_degree_factor: u32,
+    pub _pad: u32,
+    /// APF-1: r, R, c, ε. APF-2: R_σ, ε, 0, 0.
+    pub apf: [f64; 4],
+    /// γ_φ, γ_v, γ_ω, γ_θ, γ_rt, γ_rn.
+    pub gains: [f64; 6],
+    pub epsilon: f64,
+    /// m, I, I_w, L, R, d.
+    pub params: [f64; 6],
+}
+
+impl From<&Law> for WireLaw {
+    fn from(l: &Law) -> Self {
+        let (apf_kind, apf) = match l.apf {
+            Apf::Apf1 {
+                r,
+                big_r,
+                c,
+                argument,
+                epsilon,
+            } => (
+                match argument {
+                    Apf1Argument::Euclidean => 1,
+                    Apf1Argument::Sigma => 2,
+                },
+                [r, big_r, c, epsilon],
+            ),
+            Apf::Apf2 { r_sigma, epsilon } => (3, [r_sigma, epsilon, 0.0, 0.0]),
+        };
+        let g = l.gains;
+        let p = l.params;
+        WireLaw {
+            apf_kind,
+            heading_wrap: l.heading_wrap as u32,
+            navigation_degree_factor: l.navigation_degree_factor as u32,
+            _pad: 0,
+            apf,
+            gains: [
+                g.gamma_phi,
+                g.gamma_v,
+                g.gamma_omega,
+                g.gamma_theta,
+                g.gamma_rt,
+                g.gamma_rn,
+            ],
+            epsilon: l.epsilon,
+            params: [p.m, p.inertia, p.wheel_inertia, p.half_axle, p.wheel_radius, p.d],
+        }
+    }
+}
+
+impl WireLaw {
+    /// The law back; `None` for an unknown APF kind.
+    pub fn to_law(&self) -> Option<Law> {
+        let a = self.apf;
+        let apf = match self.apf_kind {
+            1 | 2 => Apf::Apf1 {
+                r: a[0],
+                big_r: a[1],
+                c: a[2],
+                argument: if self.apf_kind == 1 {
+                    Apf1Argument::Euclidean
+                } else {
+                    Apf1Argument::Sigma
+                },
+                epsilon: a[3],
+            },
+            3 => Apf::Apf2 {
+                r_sigma: a[0],
+                epsilon: a[1],
+            },
+            _ => return None,
+        };
+        let g = self.gains;
+        let p = self.params;
+        Some(Law {
+            apf,
+            gains: Gains {
+                gamma_phi: g[0],
+                gamma_v: g[1],
+                gamma_omega: g[2],
+                gamma_theta: g[3],
+                gamma_rt: g[4],
+                gamma_rn: g[5],
+            },
+            epsilon: self.epsilon,
+            heading_wrap: self.heading_wrap != 0,
+            navigation_degree_factor: self.navigation_degree_factor != 0,
+            params: RobotParams {
+                m: p[0],
+                inertia: p[1],
+                wheel_inertia: p[2],
+                half_axle: p[3],
+                wheel_radius: p[4],
+                d: p[5],
+                r_b: None,
+            },
+        })
+    }
+}
+
+/// Header of a neighbourhood message (world → agent i); the payload is the
+/// slice of `count` neighbour [`Body`]s, in the world's order.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::NeighbourhoodHeader::v1")]
+#[repr(C)]
+pub struct NeighbourhoodHeader {
+    pub step: u64,
+    /// [`WORLD_ID`].
+    pub sender: u32,
+    /// The robot this neighbourhood is for.
+    pub robot: u32,
+    /// [`command`].
+    pub command: u32,
+    /// Number of neighbours in the payload.
+    pub count: u32,
+    /// Monotonic time at which the world published it \[ns\].
+    pub t_publish_ns: u64,
+    /// Simulated time t_k \[s\].
+    pub t: f64,
+    /// The robot's own state.
+    pub own: Body,
+    /// Leader broadcast p_0 (valid when `has_leader_broadcast` ≠ 0).
+    pub leader_broadcast: [f64; 2],
+    pub has_leader_broadcast: u32,
+    pub _pad: u32,
+    pub law: WireLaw,
+}
+
+/// Torque message (agent i → world) for one step.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::TorqueMsg::v1")]
+#[repr(C)]
+pub struct TorqueMsg {
+    /// The step whose neighbourhood this torque answers.
+    pub step: u64,
+    /// Robot id.
+    pub sender: u32,
+    pub _pad: u32,
+    /// [τ_R, τ_L].
+    pub tau: [f64; 2],
+    /// When the world published the neighbourhood (copied back) \[ns\].
+    pub t_world_publish_ns: u64,
+    /// When the agent received it \[ns\].
+    pub t_receive_ns: u64,
+    /// When the agent published this torque \[ns\].
+    pub t_publish_ns: u64,
+}
+
+/// Request to the leader process (world → leader).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::LeaderRequest::v1")]
+#[repr(C)]
+pub struct LeaderRequest {
+    pub step: u64,
+    pub sender: u32,
+    pub command: u32,
+    pub t_publish_ns: u64,
+}
+
+/// The leader's state for a step (leader → world).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::LeaderMsg::v1")]
+#[repr(C)]
+pub struct LeaderMsg {
+    pub step: u64,
+    /// [`LEADER_ID`].
+    pub sender: u32,
+    pub _pad: u32,
+    pub state: Body,
+    pub t_publish_ns: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::potential::Apf2Bound;
+
+    #[test]
+    fn law_round_trips_exactly() {
+        let laws = [
+            Apf::apf1(0.05, 20000.0, 3.0, 0.2, 0.2, Apf1Argument::Euclidean),
+            Apf::apf1(0.05, 20000.0, 3.0, 0.2, 0.2, Apf1Argument::Sigma),
+            Apf::apf2(3.0, 0.2, Apf2Bound::Sigma),
+        ];
+        for apf in laws {
+            let law = Law {
+                apf,
+                gains: Gains {
+                    gamma_phi: 1.0,
+                    gamma_v: 5.0,
+                    gamma_omega: 5.0,
+                    gamma_theta: 15.0,
+                    gamma_rt: 15.0,
+                    gamma_rn: 10.0,
+                },
+                epsilon: 0.2,
+                heading_wrap: true,
+                navigation_degree_factor: true,
+                params: RobotParams::default(),
+            };
+            assert_eq!(WireLaw::from(&law).to_law().unwrap(), law);
+        }
+        assert!(WireLaw::default().to_law().is_none());
+    }
+
+    #[test]
+    fn monotonic_clock_advances() {
+        let a = monotonic_ns();
+        let b = monotonic_ns();
+        assert!(b >= a && a > 0);
+    }
+}

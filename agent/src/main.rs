@@ -1,1 +1,60 @@
-fn main() {}
+//! `agent --run <name> --id <i>`: one robot's controller process.
+
+use clap::Parser;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "agent",
+    version,
+    about = "One robot's controller: neighbourhood in, wheel torques out"
+)]
+struct Cli {
+    /// Run name of the flock (the world's --run; default: the scenario's name).
+    #[arg(long)]
+    run: String,
+    /// Robot id (from 1).
+    #[arg(long)]
+    id: u32,
+    /// Seconds to wait for the world to appear.
+    #[arg(long, default_value_t = 60.0)]
+    wait_world: f64,
+    /// When the world disappears, wait for a new world of the same run.
+    #[arg(long)]
+    wait: bool,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let run = match flock::ipc::RunName::new(&cli.run) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("agent: {e}");
+            std::process::exit(2);
+        }
+    };
+    let opts = agent::Options {
+        run,
+        id: cli.id,
+        wait_world: Duration::from_secs_f64(cli.wait_world.max(0.0)),
+        wait_again: cli.wait,
+    };
+    match agent::run(&opts) {
+        Ok(agent::Exit::Stopped) | Ok(agent::Exit::Signal) => {}
+        Ok(agent::Exit::WorldGone) => {
+            eprintln!(
+                "agent {}: the world of run `{}` is gone; exiting",
+                cli.id, cli.run
+            );
+            std::process::exit(3);
+        }
+        Err(e) => {
+            eprintln!("agent {}: {e}", cli.id);
+            std::process::exit(match e {
+                flock::ipc::IpcError::Refused(_)
+                | flock::ipc::IpcError::IncompatibleLayout { .. } => 2,
+                _ => 1,
+            });
+        }
+    }
+}

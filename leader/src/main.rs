@@ -1,1 +1,67 @@
-fn main() {}
+//! `leader --scenario <file> [--run <name>]`: the virtual leader's process.
+
+use clap::Parser;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(
+    name = "leader",
+    version,
+    about = "The virtual leader: publishes its state for each world step"
+)]
+struct Cli {
+    /// The scenario whose [leader] this process plays.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Run name (default: the scenario's name).
+    #[arg(long)]
+    run: Option<String>,
+    /// Seconds to wait for the world to appear.
+    #[arg(long, default_value_t = 60.0)]
+    wait_world: f64,
+    /// When the world disappears, wait for a new world of the same run.
+    #[arg(long)]
+    wait: bool,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let code = match real_main(&cli) {
+        Ok(c) => c,
+        Err((c, msg)) => {
+            eprintln!("leader: {msg}");
+            c
+        }
+    };
+    std::process::exit(code);
+}
+
+fn real_main(cli: &Cli) -> Result<i32, (i32, String)> {
+    let sc = flock::Scenario::load(&cli.scenario).map_err(|e| (2, e.to_string()))?;
+    let Some(profile) = sc.leader else {
+        return Err((2, format!("{} has no [leader]", cli.scenario.display())));
+    };
+    let run = match &cli.run {
+        Some(r) => flock::ipc::RunName::new(r).map_err(|e| (2, e.to_string()))?,
+        None => flock::ipc::RunName::from_scenario_name(&sc.name),
+    };
+    let opts = leader::Options {
+        run: run.clone(),
+        profile,
+        d: sc.params.d,
+        wait_world: Duration::from_secs_f64(cli.wait_world.max(0.0)),
+        wait_again: cli.wait,
+    };
+    match leader::run(&opts) {
+        Ok(leader::Exit::WorldGone) => {
+            Err((3, format!("the world of run `{run}` is gone; exiting")))
+        }
+        Ok(_) => Ok(0),
+        Err(
+            e
+            @ (flock::ipc::IpcError::Refused(_) | flock::ipc::IpcError::IncompatibleLayout { .. }),
+        ) => Err((2, e.to_string())),
+        Err(e) => Err((1, e.to_string())),
+    }
+}

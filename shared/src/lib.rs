@@ -9,6 +9,7 @@ pub mod beta;
 pub mod body;
 pub mod control;
 pub mod grid;
+pub mod ipc;
 pub mod leader;
 pub mod links;
 pub mod metrics;

@@ -93,6 +93,13 @@ pub fn computed_torque(u: [f64; 2], v: f64, omega: f64, p: &RobotParams) -> Torq
     [r * (0.5 * w1 + w2 / l2), r * (0.5 * w1 - w2 / l2)]
 }
 
+/// The watchdog of a motor controller whose agent is gone: computed torque
+/// for `u = −[v, ω]/t_b`, which brings the robot to rest with time constant
+/// `t_b` \[s\].
+pub fn brake_torque(s: &RobotState, t_b: f64, p: &RobotParams) -> Torque {
+    computed_torque([-s.v / t_b, -s.omega / t_b], s.v, s.omega, p)
+}
+
 fn axpy(a: [f64; 7], k: [f64; 7], h: f64) -> [f64; 7] {
     let mut o = a;
     for i in 0..7 {
@@ -151,6 +158,20 @@ mod tests {
             assert!((ds.v - u[0]).abs() < 1e-12, "{} vs {}", ds.v, u[0]);
             assert!((ds.omega - u[1]).abs() < 1e-12, "{} vs {}", ds.omega, u[1]);
         }
+    }
+
+    #[test]
+    fn the_brake_brings_a_robot_to_rest() {
+        let p = RobotParams::default();
+        let mut s = RobotState {
+            v: 2.0,
+            omega: -1.5,
+            ..Default::default()
+        };
+        for _ in 0..500 {
+            s = rk4_step(&s, brake_torque(&s, 0.5, &p), 0.01, &p);
+        }
+        assert!(s.v.abs() < 1e-3 && s.omega.abs() < 1e-3, "{s:?}");
     }
 
     #[test]

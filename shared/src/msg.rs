@@ -100,7 +100,14 @@ impl From<&Law> for WireLaw {
                 g.gamma_rn,
             ],
             epsilon: l.epsilon,
-            params: [p.m, p.inertia, p.wheel_inertia, p.half_axle, p.wheel_radius, p.d],
+            params: [
+                p.m,
+                p.inertia,
+                p.wheel_inertia,
+                p.half_axle,
+                p.wheel_radius,
+                p.d,
+            ],
         }
     }
 }
@@ -192,7 +199,8 @@ pub struct TorqueMsg {
     pub step: u64,
     /// Robot id.
     pub sender: u32,
-    pub _pad: u32,
+    /// The agent's process id (lets the world tell a slow agent from a dead one).
+    pub pid: u32,
     /// [τ_R, τ_L].
     pub tau: [f64; 2],
     /// When the world published the neighbourhood (copied back) \[ns\].
@@ -211,6 +219,8 @@ pub struct LeaderRequest {
     pub step: u64,
     pub sender: u32,
     pub command: u32,
+    /// Simulated time t_k of the step \[s\].
+    pub t: f64,
     pub t_publish_ns: u64,
 }
 

@@ -240,16 +240,23 @@ pub struct Scenario {
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("cannot read scenario file {path}: {source}")]
+    #[error("cannot read scenario file {}: {source}", path.display())]
     Io {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
-    #[error("{path}: `{key}`: {message}")]
+    #[error("{}:{line}:{column}: {message}", path.display())]
+    Parse {
+        path: PathBuf,
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("{}:{}: `{key}`: {message}", path.display(), line.map_or("?".to_string(), |l| l.to_string()))]
     Invalid {
         path: PathBuf,
+        /// Line of the offending key (or of its table when the key is missing).
+        line: Option<usize>,
         key: String,
         message: String,
     },
@@ -267,9 +274,14 @@ impl Scenario {
 
     /// Parses and validates scenario text; `path` names it in errors.
     pub fn from_str(text: &str, path: &Path) -> Result<Self, ScenarioError> {
-        let file: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            path: path.to_owned(),
-            message: e.to_string(),
+        let file: ScenarioFile = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map_or((1, 1), |s| line_col(text, s.start));
+            ScenarioError::Parse {
+                path: path.to_owned(),
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
         })?;
         let stem = path
             .file_stem()
@@ -277,6 +289,7 @@ impl Scenario {
             .unwrap_or_else(|| "scenario".into());
         Self::resolve(file, &stem).map_err(|(key, message)| ScenarioError::Invalid {
             path: path.to_owned(),
+            line: locate(text, &key),
             key,
             message,
         })
@@ -421,11 +434,17 @@ impl Scenario {
         inits.sort_by_key(|r| r.id);
         for w in inits.windows(2) {
             if w[0].id == w[1].id {
-                return bad("robots.id", format!("robot id {} appears twice", w[0].id));
+                return bad(
+                    &format!("robots[id={}].id", w[0].id),
+                    format!("robot id {} appears twice", w[0].id),
+                );
             }
         }
         if inits[0].id == 0 {
-            return bad("robots.id", "robot ids start at 1".into());
+            return bad(
+                &format!("robots[id={}].id", inits[0].id),
+                "robot ids start at 1".into(),
+            );
         }
         let random_headings = file.random.map(|r| r.headings).unwrap_or(false);
         let mut rng = file.random.map(|r| SplitMix64::new(r.seed));
@@ -507,6 +526,48 @@ impl Scenario {
             positive!(&format!("{key}.radius"), o.radius);
         }
 
+        // the initial configuration: no duplicates, no collision, nobody
+        // inside an obstacle (SPEC §7: collision below 2 r_b / r_b)
+        let r_b = p.body_radius();
+        {
+            let pts: Vec<[f64; 2]> = initial.iter().map(|s| s.p()).collect();
+            let mut grid = crate::grid::Grid::new(r_s.max(2.0 * r_b));
+            grid.rebuild(&pts, |_| true);
+            let mut clash: Option<(usize, usize, f64)> = None;
+            grid.for_each_pair_within(&pts, 2.0 * r_b, |i, j, d| {
+                if clash.is_none_or(|c| (i, j) < (c.0, c.1)) {
+                    clash = Some((i, j, d));
+                }
+            });
+            if let Some((i, j, d)) = clash {
+                let (a, b) = (inits[i].id, inits[j].id);
+                let what = if d == 0.0 {
+                    format!("robots {a} and {b} start at the same position")
+                } else {
+                    format!(
+                        "robots {a} and {b} start {d:.3} m apart, closer than 2 r_b = {}: a collision at t = 0",
+                        2.0 * r_b
+                    )
+                };
+                return bad(&format!("robots[id={b}].p"), what);
+            }
+            for (k, o) in file.obstacles.iter().enumerate() {
+                for (i, q) in pts.iter().enumerate() {
+                    let c = o.clearance(*q);
+                    if c < r_b {
+                        return bad(
+                            &format!("robots[id={}].p", inits[i].id),
+                            format!(
+                                "robot {} starts {} obstacle {k} (clearance {c:.3} m < r_b = {r_b})",
+                                inits[i].id,
+                                if c < 0.0 { "inside" } else { "touching" }
+                            ),
+                        );
+                    }
+                }
+            }
+        }
+
         let law = Law {
             apf,
             gains: g,
@@ -542,10 +603,94 @@ impl Scenario {
         self.initial.len()
     }
 
+    /// The thesis assumes G(0) connected (and, with a leader, every robot
+    /// reachable from it). Returns what is wrong, if anything.
+    pub fn initial_graph_problem(&self) -> Option<String> {
+        let pts: Vec<[f64; 2]> = self.initial.iter().map(|s| s.p()).collect();
+        let links = crate::links::Links::initial(&pts, self.r_s, self.hysteresis, |_| true);
+        let n = pts.len();
+        let all = vec![true; n];
+        let comps = crate::metrics::components(n, &all, links.edges());
+        if comps > 1 {
+            return Some(format!(
+                "the initial proximity graph G(0) has {comps} components (robots closer than R_s = {} m are linked); the thesis assumes it connected",
+                self.r_s
+            ));
+        }
+        if let Some(l) = self.leader {
+            let p0 = l.state_at(0.0, self.params.d).p;
+            if !pts.iter().any(|q| crate::grid::dist(*q, p0) < self.r_s) {
+                return Some(format!(
+                    "no robot is within R_s = {} m of the leader at t = 0: the flock cannot reach it",
+                    self.r_s
+                ));
+            }
+        }
+        None
+    }
+
     /// Simulated time of step k.
     pub fn time(&self, k: u64) -> f64 {
         k as f64 * self.step
     }
+}
+
+/// 1-based line and column of a byte offset.
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let offset = offset.min(text.len());
+    let before = &text[..offset];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
+    (line, column)
+}
+
+/// The line of a key path such as `network.R_s`, `robots[id=3].theta` or
+/// `obstacles[0].radius`: the deepest part of the path found in the text
+/// (a missing key points at its table).
+pub fn locate(text: &str, key: &str) -> Option<usize> {
+    use toml_edit::{ImDocument, Item};
+    let doc = ImDocument::parse(text).ok()?;
+    let mut table: &toml_edit::Table = doc.as_table();
+    let mut best: Option<usize> = None;
+    for seg in key.split('.') {
+        let (name, sel) = match seg.find('[') {
+            Some(p) => (&seg[..p], Some(seg[p + 1..].trim_end_matches(']'))),
+            None => (seg, None),
+        };
+        if let Some(k) = table.key(name) {
+            best = k.span().map(|s| s.start).or(best);
+        }
+        let Some(item) = table.get(name) else { break };
+        match (item, sel) {
+            (Item::ArrayOfTables(a), Some(sel)) => {
+                let found = if let Some(id) = sel.strip_prefix("id=") {
+                    let id: i64 = id.parse().ok()?;
+                    a.iter()
+                        .find(|t| t.get("id").and_then(|v| v.as_integer()) == Some(id))
+                } else {
+                    a.get(sel.parse().ok()?)
+                };
+                let Some(t) = found else { break };
+                if let Some(s) = t.span() {
+                    best = Some(s.start);
+                } else if let Some(s) = t.get("id").and_then(|v| v.span()) {
+                    best = Some(s.start);
+                }
+                table = t;
+            }
+            (Item::Table(t), _) => {
+                table = t;
+            }
+            (Item::Value(v), _) => {
+                if let Some(s) = v.span() {
+                    best = Some(s.start);
+                }
+                break;
+            }
+            _ => break,
+        }
+    }
+    best.map(|b| line_col(text, b).0)
 }
 
 #[cfg(test)]
@@ -607,6 +752,63 @@ theta = 0.1
             .unwrap_err()
             .to_string();
         assert!(e.contains("twice"), "{e}");
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let e = Scenario::from_str(
+            &MINI.replace("R_s = 3.0", "R_s = -3.0"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err();
+        match e {
+            ScenarioError::Invalid { line, ref key, .. } => {
+                assert_eq!(key, "network.R_s");
+                assert_eq!(line, Some(5));
+            }
+            _ => panic!("{e}"),
+        }
+        assert!(e.to_string().starts_with("x.toml:5: `network.R_s`"), "{e}");
+        let e = Scenario::from_str(
+            &MINI.replace("theta = 0.5", "theta = \"up\""),
+            Path::new("x.toml"),
+        )
+        .unwrap_err();
+        assert!(e.to_string().starts_with("x.toml:18:"), "{e}");
+        // a robot in an array of tables, found by its id
+        assert_eq!(locate(MINI, "robots[id=1].p"), Some(21));
+        assert_eq!(locate(MINI, "robots[id=2].theta"), Some(18));
+        // a missing key points at its table
+        assert_eq!(locate(MINI, "apf.bound"), Some(6));
+    }
+
+    #[test]
+    fn initial_collisions_and_disconnected_graphs() {
+        let e = Scenario::from_str(
+            &MINI.replace("p = [1.0, 0.0]", "p = [0.3, 0.0]"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("collision at t = 0"), "{e}");
+        let e = Scenario::from_str(
+            &MINI.replace("p = [1.0, 0.0]", "p = [0.0, 0.0]"),
+            Path::new("x.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("same position"), "{e}");
+        let far = Scenario::from_str(
+            &MINI.replace("p = [1.0, 0.0]", "p = [5.0, 0.0]"),
+            Path::new("x.toml"),
+        )
+        .unwrap();
+        assert!(far
+            .initial_graph_problem()
+            .unwrap()
+            .contains("2 components"));
+        let ok = Scenario::from_str(MINI, Path::new("x.toml")).unwrap();
+        assert!(ok.initial_graph_problem().is_none());
     }
 
     #[test]

@@ -4,10 +4,10 @@
 
 pub mod engine;
 pub mod generate;
+pub mod multiprocess;
 pub mod observe;
 pub mod output;
 pub mod run;
-pub mod signal;
 
 pub use engine::World;
 pub use run::{run, Controllers, InProcess};

@@ -1,11 +1,14 @@
 //! `world`: runs a flock (in-process, or as the world process of a
-//! multi-process run), generates scenarios, exports logs.
+//! multi-process run), generates scenarios, exports logs, cleans up.
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use flock::ipc::{signal, RunName};
 use std::path::PathBuf;
+use std::time::Duration;
+use world::multiprocess::{self, LostPolicy, MultiProcess, Timing};
 use world::output::{self, LogOptions, TrajectoryFormat};
-use world::{engine::World, generate, run, signal};
+use world::{engine::World, generate, run};
 
 #[derive(Parser)]
 #[command(
@@ -35,15 +38,49 @@ enum Cmd {
         /// The run's output folder.
         dir: PathBuf,
     },
+    /// Print what a scenario holds: its run name, robot ids, leader (for scripts).
+    Info {
+        scenario: PathBuf,
+        /// Print only the robot ids, space-separated.
+        #[arg(long)]
+        ids: bool,
+        /// Print only the default run name.
+        #[arg(long)]
+        run_name: bool,
+        /// Print only whether there is a leader (yes/no).
+        #[arg(long)]
+        has_leader: bool,
+    },
+    /// Remove what dead processes of a run left in shared memory.
+    Clean {
+        /// The run name.
+        #[arg(long)]
+        run: String,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Mode {
+    /// Wait each step for every live agent; as fast as the machine allows.
+    Lockstep,
+    /// A fixed period against absolute deadlines.
+    Realtime,
 }
 
 #[derive(clap::Args)]
 struct RunArgs {
     /// The scenario file (TOML).
     scenario: PathBuf,
-    /// Run every controller inside this process (no agent processes).
-    #[arg(long)]
+    /// Run every controller inside this process (no agent processes); the
+    /// default when no --mode is given.
+    #[arg(long, conflicts_with = "mode")]
     in_process: bool,
+    /// Multi-process run: each robot's controller is an `agent` process.
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
+    /// Run name of a multi-process run (default: the scenario's name).
+    #[arg(long)]
+    run: Option<String>,
     /// Output folder (created; must be empty unless --force).
     #[arg(long)]
     out: PathBuf,
@@ -59,6 +96,20 @@ struct RunArgs {
     /// No summary on standard output.
     #[arg(long, short)]
     quiet: bool,
+    /// Run even if the initial proximity graph is not connected (or the
+    /// leader is out of everyone's reach), which breaks the thesis's assumption.
+    #[arg(long)]
+    allow_disconnected: bool,
+    /// Seconds to wait for every agent and the leader to appear.
+    #[arg(long, default_value_t = 60.0)]
+    startup_timeout: f64,
+    /// What happens to a robot whose agent is gone.
+    #[arg(long, value_enum, default_value_t = LostPolicy::Brake)]
+    lost: LostPolicy,
+    /// Realtime: milliseconds kept free at the end of each period for the
+    /// world's own work (torques must arrive before period − margin).
+    #[arg(long, default_value_t = 1.0)]
+    margin_ms: f64,
 }
 
 fn main() {
@@ -93,30 +144,125 @@ fn real_main(cli: Cli) -> Result<i32> {
             println!("wrote {}", p.display());
             Ok(0)
         }
+        Cmd::Info {
+            scenario,
+            ids,
+            run_name,
+            has_leader,
+        } => {
+            let sc = flock::Scenario::load(&scenario)?;
+            let id_list = sc
+                .ids
+                .iter()
+                .map(|i| i.to_string())
+                .collect::<Vec<_>>()
+                .join(" ");
+            let run = RunName::from_scenario_name(&sc.name);
+            let leader = if sc.leader.is_some() { "yes" } else { "no" };
+            if ids {
+                println!("{id_list}");
+            } else if run_name {
+                println!("{run}");
+            } else if has_leader {
+                println!("{leader}");
+            } else {
+                println!("name: {}\nrun name: {run}\nalgorithm: {}\nrobots: {}\nids: {id_list}\nleader: {leader}\nobstacles: {}\nsteps: {} of {} s", sc.name, sc.algorithm.number(), sc.n(), sc.obstacles.len(), sc.steps, sc.step);
+            }
+            Ok(0)
+        }
+        Cmd::Clean { run } => {
+            let run = RunName::new(&run)?;
+            let done = flock::ipc::cleanup::clean_run(&run);
+            for d in &done {
+                println!("{d}");
+            }
+            let left = flock::ipc::cleanup::leftovers(&run);
+            if left.is_empty() {
+                println!("run `{run}`: nothing left");
+            } else {
+                println!("run `{run}` still has (live processes?):");
+                for l in left {
+                    println!("  {l}");
+                }
+            }
+            Ok(0)
+        }
     }
 }
 
 fn run_cmd(a: RunArgs) -> Result<i32> {
     let scenario = flock::Scenario::load(&a.scenario)?;
-    if !a.in_process {
-        anyhow::bail!("only --in-process runs exist in this build");
+    if let Some(problem) = scenario.initial_graph_problem() {
+        if a.allow_disconnected {
+            eprintln!("warning: {}: {problem}", a.scenario.display());
+        } else {
+            eprintln!(
+                "error: {}: {problem}; pass --allow-disconnected to run it anyway",
+                a.scenario.display()
+            );
+            return Ok(2);
+        }
     }
+    let run_name = match &a.run {
+        Some(r) => RunName::new(r)?,
+        None => RunName::from_scenario_name(&scenario.name),
+    };
     output::prepare_dir(&a.out, a.force)?;
+    // keep the scenario beside its results (the plots read it)
+    std::fs::copy(&a.scenario, a.out.join("scenario.toml"))
+        .with_context(|| format!("cannot copy the scenario into {}", a.out.display()))?;
     signal::install();
+    let step = scenario.step;
     let world = World::new(scenario);
     let opts = LogOptions {
         format: a.log_format,
         every: a.log_every,
     };
     let mut out = output::RunOutput::create(&a.out, &world, opts)?;
+    let (mut ctl, mode): (Box<dyn run::Controllers>, &str) = match a.mode {
+        None => (Box::new(run::InProcess), "in-process"),
+        Some(m) => {
+            let timing = match m {
+                Mode::Lockstep => Timing::Lockstep,
+                Mode::Realtime => Timing::Realtime {
+                    period: Duration::from_secs_f64(step),
+                    margin: Duration::from_secs_f64((a.margin_ms / 1000.0).clamp(0.0, step * 0.9)),
+                },
+            };
+            let mp = multiprocess::Options {
+                run: run_name.clone(),
+                timing,
+                startup_timeout: Duration::from_secs_f64(a.startup_timeout),
+                stall_check: Duration::from_millis(50),
+                lost: a.lost,
+                brake_time: 0.5,
+            };
+            out.open_events()?;
+            if !a.quiet {
+                eprintln!(
+                    "world: run `{run_name}` ({}), waiting for {} agents{}",
+                    timing.name(),
+                    world.n(),
+                    if world.scenario.leader.is_some() {
+                        " and the leader"
+                    } else {
+                        ""
+                    }
+                );
+            }
+            let ctl = MultiProcess::start(&world, mp, &signal::requested)?;
+            (Box::new(ctl), timing.name())
+        }
+    };
     let outcome = run::run(
         world,
-        &mut run::InProcess,
+        ctl.as_mut(),
         &mut out,
-        "in-process",
+        mode,
         &mut (),
         &signal::requested,
     )?;
+    drop(ctl);
     if !a.quiet {
         print!("{}", run::describe(&outcome.summary));
         println!("  output: {}", a.out.display());
@@ -128,5 +274,9 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
             a.out.display()
         );
     }
-    Ok(outcome.exit_code())
+    Ok(match outcome.exit_code() {
+        // an interrupted multi-process run still ends cleanly (SIGINT/SIGTERM)
+        130 if a.mode.is_some() => 0,
+        c => c,
+    })
 }

@@ -65,6 +65,42 @@ impl Serialize for Stamp {
     }
 }
 
+/// Something that happened to the processes of a run (`events.csv`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Event {
+    pub step: u64,
+    pub t: Stamp,
+    /// agent_lost, agent_rejoined, leader_lost, leader_rejoined,
+    /// deadline_miss, robot_removed, …
+    pub kind: String,
+    pub robot: Option<u32>,
+    pub detail: String,
+}
+
+/// How the processes of a multi-process run did (`summary.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessReport {
+    pub run: String,
+    pub timing: String,
+    pub agents: usize,
+    pub startup_seconds: f64,
+    pub steps: u64,
+    /// Torques that missed their step's deadline (the robot kept its
+    /// previous torque).
+    pub deadline_misses: u64,
+    /// Misses per agent-step.
+    pub deadline_miss_rate: f64,
+    pub misses_per_agent: std::collections::BTreeMap<u32, u64>,
+    /// Torques that arrived for an earlier step and were dropped.
+    pub late_torques: u64,
+    /// Steps that began more than one period after their absolute time.
+    pub late_step_starts: u64,
+    pub max_start_jitter_ms: f64,
+    /// Steps for which the leader's state was extrapolated.
+    pub leader_misses: u64,
+    pub lost_policy: crate::multiprocess::LostPolicy,
+}
+
 /// Accumulates the per-step metrics into the summary.
 #[derive(Debug)]
 pub struct Observer {
@@ -108,6 +144,10 @@ pub struct Summary {
     pub non_finite: bool,
     pub diverged: Option<Divergence>,
     pub wall_seconds: f64,
+    /// Count of each kind of event of `events.csv`.
+    pub events: std::collections::BTreeMap<String, u64>,
+    /// Multi-process runs only.
+    pub processes: Option<ProcessReport>,
 }
 
 impl Observer {
@@ -143,6 +183,8 @@ impl Observer {
                 non_finite: false,
                 diverged: None,
                 wall_seconds: 0.0,
+                events: Default::default(),
+                processes: None,
             },
         }
     }

@@ -202,6 +202,7 @@ pub struct RunOutput {
     traj: Trajectory,
     leader: Option<CsvOut>,
     metrics: CsvOut,
+    events: Option<CsvOut>,
     opts: LogOptions,
     decimals: usize,
     tbuf: String,
@@ -235,6 +236,7 @@ impl RunOutput {
             traj,
             leader,
             metrics: csv_out(&dir.join("metrics.csv"))?,
+            events: None,
             opts: LogOptions {
                 every: opts.every.max(1),
                 ..opts
@@ -311,7 +313,33 @@ impl RunOutput {
         Ok(())
     }
 
+    /// Starts `events.csv` (multi-process runs have one even if nothing
+    /// happens).
+    pub fn open_events(&mut self) -> Result<()> {
+        if self.events.is_none() {
+            let file = BlockFile::create(&self.dir.join("events.csv"))?;
+            let mut w = csv::WriterBuilder::new()
+                .has_headers(false)
+                .from_writer(file.clone());
+            w.write_record(["step", "t", "kind", "robot", "detail"])?;
+            self.events = Some(CsvOut { w, file });
+        }
+        Ok(())
+    }
+
+    /// Logs an event.
+    pub fn event(&mut self, e: &crate::observe::Event) -> Result<()> {
+        self.open_events()?;
+        if let Some(c) = &mut self.events {
+            c.serialize(e)?;
+        }
+        Ok(())
+    }
+
     fn commit(&mut self, force: bool) -> io::Result<()> {
+        if let Some(e) = &mut self.events {
+            commit(e, force)?;
+        }
         match &mut self.traj {
             Trajectory::Csv(c) => commit(c, force)?,
             Trajectory::Bin(f) => f.commit(force)?,

@@ -4,7 +4,7 @@
 //! in-process engine and the world process: [`Controllers`].
 
 use crate::engine::World;
-use crate::observe::{Observer, Summary};
+use crate::observe::{Event, Observer, ProcessReport, Summary};
 use crate::output::RunOutput;
 use anyhow::Result;
 use flock::body::Body;
@@ -14,15 +14,24 @@ use std::time::Instant;
 
 /// The source of every robot's torque (and of the leader's state) at a step.
 pub trait Controllers {
-    /// The leader's state at t_k (called before sensing).
-    fn leader(&mut self, w: &World) -> Result<Option<Body>>;
+    /// Start of step k (a realtime world waits for its time here); returns
+    /// the leader's state at t_k. Called before sensing.
+    fn begin_step(&mut self, w: &World) -> Result<Option<Body>>;
     /// Fills `torques[i]` for every active robot from the world's
     /// neighbourhoods at t_k. Entries of robots without a fresh torque keep
-    /// their previous value (zero-order hold).
-    fn torques(&mut self, w: &World, torques: &mut [Torque]) -> Result<()>;
+    /// their previous value (zero-order hold). May remove robots.
+    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()>;
+    /// What happened to the processes during the step.
+    fn events(&mut self) -> Vec<Event> {
+        Vec::new()
+    }
     /// Called once after the last step (tell the processes to stop, …).
     fn finish(&mut self, _w: &World) -> Result<()> {
         Ok(())
+    }
+    /// Figures of the processes, for the summary.
+    fn report(&self) -> Option<ProcessReport> {
+        None
     }
 }
 
@@ -32,12 +41,12 @@ pub trait Controllers {
 pub struct InProcess;
 
 impl Controllers for InProcess {
-    fn leader(&mut self, w: &World) -> Result<Option<Body>> {
+    fn begin_step(&mut self, w: &World) -> Result<Option<Body>> {
         Ok(w.leader_profile()
             .map(|p| p.state_at(w.t(), w.scenario.params.d)))
     }
 
-    fn torques(&mut self, w: &World, torques: &mut [Torque]) -> Result<()> {
+    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
         let law = &w.scenario.law;
         for (i, tau) in torques.iter_mut().enumerate() {
             if w.active[i] {
@@ -89,11 +98,15 @@ pub fn run(
     let collision_distance = 2.0 * world.scenario.params.body_radius();
     let result = (|| -> Result<()> {
         loop {
-            if let Some(l) = ctl.leader(&world)? {
+            if let Some(l) = ctl.begin_step(&world)? {
                 world.set_leader(l);
             }
             world.sense(|i, j, d| obs.pair(i, j, d, collision_distance));
-            ctl.torques(&world, &mut torques)?;
+            ctl.torques(&mut world, &mut torques)?;
+            for e in ctl.events() {
+                *obs.summary.events.entry(e.kind.clone()).or_default() += 1;
+                out.event(&e)?;
+            }
             if let Some(d) = world.check_torques(&torques) {
                 obs.diverged(d);
                 return Ok(());
@@ -117,6 +130,7 @@ pub fn run(
     // whatever happened, keep what was simulated
     obs.summary.wall_seconds = start.elapsed().as_secs_f64();
     let fin = ctl.finish(&world);
+    obs.summary.processes = ctl.report();
     out.finish(&obs.summary)?;
     result?;
     fin?;

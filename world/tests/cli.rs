@@ -8,7 +8,9 @@ fn world() -> Command {
 }
 
 fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
 }
 
 fn tmp(tag: &str) -> PathBuf {
@@ -29,11 +31,17 @@ fn in_process_run_writes_every_file_and_a_summary() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("completed") && stdout.contains("min C(t) = 1.000"), "{stdout}");
+    assert!(
+        stdout.contains("completed") && stdout.contains("min C(t) = 1.000"),
+        "{stdout}"
+    );
     let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let mut lines = traj.lines();
     assert_eq!(lines.next().unwrap(), "t,id,x,y,theta,v,omega,tau_r,tau_l");
-    assert!(lines.next().unwrap().starts_with("0.00,1,1.0,0.0,2.8653,0.0,0.0,"));
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("0.00,1,1.0,0.0,2.8653,0.0,0.0,"));
     assert_eq!(traj.lines().count(), 1 + 10 * 2001);
     assert!(traj.lines().last().unwrap().starts_with("20.00,10,"));
     let summary: serde_json::Value =
@@ -119,8 +127,14 @@ fn a_broken_scenario_exits_2_naming_the_key() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("network.R_s") && err.contains("bad.toml"), "{err}");
-    assert!(!dir.join("out").exists(), "nothing may run on a bad scenario");
+    assert!(
+        err.contains("network.R_s") && err.contains("bad.toml"),
+        "{err}"
+    );
+    assert!(
+        !dir.join("out").exists(),
+        "nothing may run on a bad scenario"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -145,7 +159,11 @@ fn binary_log_exports_to_the_same_csv() {
     let ca = std::fs::read(a.join("trajectory.csv")).unwrap();
     let cb = std::fs::read(b.join("trajectory.csv")).unwrap();
     assert!(ca == cb, "export differs from the CSV log");
-    assert!(bin_len < ca.len() as u64, "binary log {bin_len} B vs CSV {} B", ca.len());
+    assert!(
+        bin_len < ca.len() as u64,
+        "binary log {bin_len} B vs CSV {} B",
+        ca.len()
+    );
     std::fs::remove_dir_all(a).ok();
     std::fs::remove_dir_all(b).ok();
 }
@@ -156,7 +174,20 @@ fn generated_lattice_scenario_runs() {
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("lat.toml");
     let o = world()
-        .args(["generate", "--n", "50", "--seed", "3", "--algorithm", "obstacle", "--obstacles", "2", "--duration", "1", "--out"])
+        .args([
+            "generate",
+            "--n",
+            "50",
+            "--seed",
+            "3",
+            "--algorithm",
+            "obstacle",
+            "--obstacles",
+            "2",
+            "--duration",
+            "1",
+            "--out",
+        ])
         .arg(&file)
         .output()
         .unwrap();

@@ -7,7 +7,9 @@ use world::output::{LogOptions, RunOutput};
 use world::{engine::World, run, InProcess};
 
 fn scenario_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
 }
 
 fn tmp_dir(tag: &str) -> PathBuf {
@@ -22,7 +24,10 @@ fn run_text(text: &str, tag: &str) -> (Summary, PathBuf) {
     let dir = tmp_dir(tag);
     let w = World::new(sc);
     let mut out = RunOutput::create(&dir, &w, LogOptions::default()).unwrap();
-    let o = run::run(w, &mut InProcess, &mut out, "in-process", &mut (), &|| false).unwrap();
+    let o = run::run(w, &mut InProcess, &mut out, "in-process", &mut (), &|| {
+        false
+    })
+    .unwrap();
     (o.summary, dir)
 }
 
@@ -45,7 +50,11 @@ fn assert_thesis_claims(s: &Summary, with_leader: bool) {
     if let Some(c) = s.min_obstacle_clearance {
         assert!(c >= 0.2, "obstacle clearance {c}");
     }
-    assert!(s.final_consensus.unwrap().all_below(0.01), "{:?}", s.final_consensus);
+    assert!(
+        s.final_consensus.unwrap().all_below(0.01),
+        "{:?}",
+        s.final_consensus
+    );
     assert!(s.consensus_time.is_some());
     if with_leader {
         assert!(s.final_leader_consensus.unwrap().all_below(0.01));
@@ -70,8 +79,14 @@ fn thesis_ch5_flocking() {
 fn thesis_ch6_leader_following() {
     let (s, dir) = run_file("thesis-ch6.toml");
     assert_thesis_claims(&s, true);
-    let t = s.leader_consensus_time.unwrap().max(s.consensus_time.unwrap());
-    assert!((6.5..10.5).contains(&t), "consensus at {t} s (expected ~8.5 s)");
+    let t = s
+        .leader_consensus_time
+        .unwrap()
+        .max(s.consensus_time.unwrap());
+    assert!(
+        (6.5..10.5).contains(&t),
+        "consensus at {t} s (expected ~8.5 s)"
+    );
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -79,8 +94,14 @@ fn thesis_ch6_leader_following() {
 fn thesis_ch7_obstacle_avoidance() {
     let (s, dir) = run_file("thesis-ch7.toml");
     assert_thesis_claims(&s, true);
-    let t = s.leader_consensus_time.unwrap().max(s.consensus_time.unwrap());
-    assert!((12.0..18.0).contains(&t), "consensus at {t} s (expected ~15 s)");
+    let t = s
+        .leader_consensus_time
+        .unwrap()
+        .max(s.consensus_time.unwrap());
+    assert!(
+        (12.0..18.0).contains(&t),
+        "consensus at {t} s (expected ~15 s)"
+    );
     // the flock is closest to the obstacle while passing it
     let tc = s.min_obstacle_clearance_t.unwrap();
     assert!((3.0..=8.0).contains(&tc), "closest approach at {tc} s");
@@ -97,11 +118,17 @@ fn literal(name: &str) -> String {
 #[test]
 fn literal_ch6_diverges_cleanly() {
     let (s, dir) = run_text(&literal("thesis-ch6.toml"), "lit6");
-    let d = s.diverged.clone().expect("the literal reading must diverge");
+    let d = s
+        .diverged
+        .clone()
+        .expect("the literal reading must diverge");
     assert!(!s.completed);
     // speeds pass 100 m/s by t ≈ 0.05 s
     assert!(d.t <= 0.1, "{d:?}");
-    assert!(d.quantity.contains("speed") || d.quantity.contains("yaw"), "{d:?}");
+    assert!(
+        d.quantity.contains("speed") || d.quantity.contains("yaw"),
+        "{d:?}"
+    );
     // the log holds every step up to the last finite one, and no NaN
     let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     assert!(!text.contains("NaN") && !text.contains("inf"));
@@ -151,7 +178,10 @@ fn runs_are_deterministic() {
     assert_eq!(ta.len(), tb.len());
     assert!(ta == tb, "two runs differ");
     for f in ["metrics.csv", "leader.csv"] {
-        assert_eq!(std::fs::read(a.join(f)).unwrap(), std::fs::read(b.join(f)).unwrap());
+        assert_eq!(
+            std::fs::read(a.join(f)).unwrap(),
+            std::fs::read(b.join(f)).unwrap()
+        );
     }
     std::fs::remove_dir_all(a).ok();
     std::fs::remove_dir_all(b).ok();

@@ -1,0 +1,160 @@
+//! One robot's controller as a process: wait for the neighbourhood of step
+//! k, compute the torque with the same pure control law as the in-process
+//! engine, answer. Stateless between steps, so it can be killed and
+//! restarted at any moment.
+
+use flock::control::{torque, View};
+use flock::ipc::ports::AgentPorts;
+use flock::ipc::{iox, registry, signal, IpcError, RunName};
+use flock::msg::{command, monotonic_ns, TorqueMsg};
+use std::time::{Duration, Instant};
+
+/// How the agent is started.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub run: RunName,
+    pub id: u32,
+    /// How long to wait for the world to appear.
+    pub wait_world: Duration,
+    /// After the world is gone, wait for a new world of the same run
+    /// instead of exiting.
+    pub wait_again: bool,
+}
+
+/// Why the agent stopped.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Exit {
+    /// The world said the run is over.
+    Stopped,
+    /// The world disappeared without saying so.
+    WorldGone,
+    /// SIGINT/SIGTERM.
+    Signal,
+}
+
+/// How long without a message before the agent checks that its world lives.
+const IDLE_CHECK: Duration = Duration::from_millis(500);
+
+/// Refuses ids the running world does not know, and builds of another layout.
+fn check_registry(opts: &Options) -> Result<(), IpcError> {
+    if let Some(rec) = registry::read(&opts.run)? {
+        if rec.is_alive() {
+            rec.compatibility()?;
+            if !rec.robots.contains(&opts.id) {
+                return Err(IpcError::Refused(format!(
+                    "robot {} is not part of run `{}` (its robots: {})",
+                    opts.id,
+                    opts.run,
+                    id_list(&rec.robots)
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+fn id_list(ids: &[u32]) -> String {
+    match (ids.first(), ids.last()) {
+        (Some(a), Some(b)) if (*b - *a) as usize + 1 == ids.len() => format!("{a}…{b}"),
+        _ => ids
+            .iter()
+            .map(|i| i.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
+fn world_alive(run: &RunName) -> bool {
+    matches!(registry::read(run), Ok(Some(rec)) if rec.is_alive())
+}
+
+/// Runs the agent until the world stops it, disappears, or a signal comes.
+pub fn run(opts: &Options) -> Result<Exit, IpcError> {
+    signal::install();
+    loop {
+        check_registry(opts)?;
+        let ports = AgentPorts::open(&opts.run, opts.id, opts.wait_world, &signal::requested)?;
+        let exit = serve(&ports, opts)?;
+        drop(ports);
+        if exit == Exit::WorldGone && opts.wait_again && !signal::requested() {
+            eprintln!(
+                "agent {}: the world of run `{}` is gone; waiting for a new one",
+                opts.id, opts.run
+            );
+            continue;
+        }
+        return Ok(exit);
+    }
+}
+
+fn serve(ports: &AgentPorts, opts: &Options) -> Result<Exit, IpcError> {
+    let mut last_message = Instant::now();
+    let mut law_cache: Option<(flock::msg::WireLaw, flock::Law)> = None;
+    loop {
+        if signal::requested() {
+            return Ok(Exit::Signal);
+        }
+        ports
+            .wake_listener
+            .timed_wait(|_| {}, Duration::from_millis(100))
+            .map_err(iox("waiting for a neighbourhood"))?;
+        // only the newest neighbourhood matters
+        let mut newest = None;
+        while let Some(s) = ports
+            .nbhd_sub
+            .receive()
+            .map_err(iox("receiving a neighbourhood"))?
+        {
+            newest = Some(s);
+        }
+        let Some(sample) = newest else {
+            if last_message.elapsed() > IDLE_CHECK {
+                last_message = Instant::now();
+                if !world_alive(&opts.run) {
+                    return Ok(Exit::WorldGone);
+                }
+            }
+            continue;
+        };
+        let t_receive_ns = monotonic_ns();
+        last_message = Instant::now();
+        let h = *sample.user_header();
+        if h.command == command::STOP {
+            return Ok(Exit::Stopped);
+        }
+        let law = match &law_cache {
+            Some((w, l)) if *w == h.law => *l,
+            _ => {
+                let l = h.law.to_law().ok_or_else(|| {
+                    IpcError::Refused(format!("unknown control law (APF kind {})", h.law.apf_kind))
+                })?;
+                law_cache = Some((h.law, l));
+                l
+            }
+        };
+        let view = View {
+            own: h.own,
+            neighbours: sample.payload(),
+            leader_broadcast: (h.has_leader_broadcast != 0).then_some(h.leader_broadcast),
+        };
+        let tau = torque(&law, &view);
+        let msg = TorqueMsg {
+            step: h.step,
+            sender: opts.id,
+            pid: std::process::id(),
+            tau,
+            t_world_publish_ns: h.t_publish_ns,
+            t_receive_ns,
+            t_publish_ns: monotonic_ns(),
+        };
+        drop(sample);
+        ports
+            .torque_pub
+            .send_copy(msg)
+            .map_err(iox("sending a torque"))?;
+        ports
+            .ready_notifier
+            .notify()
+            .map_err(iox("notifying the world"))?;
+    }
+}

@@ -1,0 +1,105 @@
+//! The virtual leader as a process: it owns the leader's reference (the
+//! scenario's profile) and answers each world step with the leader's state
+//! at that step. Stateless, so a restarted leader resynchronises to
+//! whatever step the world asks for.
+
+use flock::ipc::ports::LeaderPorts;
+use flock::ipc::{iox, registry, signal, IpcError, RunName};
+use flock::leader::LeaderProfile;
+use flock::msg::{command, monotonic_ns, LeaderMsg, LEADER_ID};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub run: RunName,
+    pub profile: LeaderProfile,
+    /// The robots' offset d between A and C (the leader has their kinematics).
+    pub d: f64,
+    pub wait_world: Duration,
+    pub wait_again: bool,
+}
+
+#[derive(Debug, PartialEq, Eq)]
+pub enum Exit {
+    Stopped,
+    WorldGone,
+    Signal,
+}
+
+pub fn run(opts: &Options) -> Result<Exit, IpcError> {
+    signal::install();
+    loop {
+        if let Some(rec) = registry::read(&opts.run)? {
+            if rec.is_alive() {
+                rec.compatibility()?;
+                if !rec.leader {
+                    return Err(IpcError::Refused(format!(
+                        "run `{}` has no leader (its scenario's algorithm is flocking)",
+                        opts.run
+                    )));
+                }
+            }
+        }
+        let ports = LeaderPorts::open(&opts.run, opts.wait_world, &signal::requested)?;
+        let exit = serve(&ports, opts)?;
+        drop(ports);
+        if exit == Exit::WorldGone && opts.wait_again && !signal::requested() {
+            eprintln!(
+                "leader: the world of run `{}` is gone; waiting for a new one",
+                opts.run
+            );
+            continue;
+        }
+        return Ok(exit);
+    }
+}
+
+fn serve(ports: &LeaderPorts, opts: &Options) -> Result<Exit, IpcError> {
+    let mut last_message = Instant::now();
+    loop {
+        if signal::requested() {
+            return Ok(Exit::Signal);
+        }
+        ports
+            .wake_listener
+            .timed_wait(|_| {}, Duration::from_millis(100))
+            .map_err(iox("waiting for a request"))?;
+        let mut newest = None;
+        while let Some(s) = ports
+            .request_sub
+            .receive()
+            .map_err(iox("receiving a request"))?
+        {
+            newest = Some(*s.payload());
+        }
+        let Some(req) = newest else {
+            if last_message.elapsed() > Duration::from_millis(500) {
+                last_message = Instant::now();
+                if !matches!(registry::read(&opts.run), Ok(Some(r)) if r.is_alive()) {
+                    return Ok(Exit::WorldGone);
+                }
+            }
+            continue;
+        };
+        last_message = Instant::now();
+        if req.command == command::STOP {
+            return Ok(Exit::Stopped);
+        }
+        let state = opts.profile.state_at(req.t, opts.d);
+        let msg = LeaderMsg {
+            step: req.step,
+            sender: LEADER_ID,
+            _pad: 0,
+            state,
+            t_publish_ns: monotonic_ns(),
+        };
+        ports
+            .state_pub
+            .send_copy(msg)
+            .map_err(iox("sending the leader's state"))?;
+        ports
+            .ready_notifier
+            .notify()
+            .map_err(iox("notifying the world"))?;
+    }
+}

@@ -1,0 +1,60 @@
+//! The plumbing between the world, the agents and the leader over iceoryx2:
+//! one configuration, the service names of a run, the ports of each kind of
+//! process, the run registry and the clean-up of what dead processes leave.
+//!
+//! Services of run `R` (all created by the world, sized for the scenario's N;
+//! agents and the leader only open them):
+//!
+//! | service | pattern | from → to |
+//! |---|---|---|
+//! | `flock/R/nbhd/<id>` | publish-subscribe `[Body]` + [`NeighbourhoodHeader`] | world → agent id |
+//! | `flock/R/wake/<id>` | event | world → agent id |
+//! | `flock/R/torque/<id>` | publish-subscribe [`TorqueMsg`] | agent id → world |
+//! | `flock/R/ready` | event, event id = sender id (0 = leader) | agents, leader → world |
+//! | `flock/R/leader/request` | publish-subscribe [`LeaderRequest`] | world → leader |
+//! | `flock/R/leader/wake` | event | world → leader |
+//! | `flock/R/leader/state` | publish-subscribe [`LeaderMsg`] | leader → world |
+//!
+//! [`NeighbourhoodHeader`]: crate::msg::NeighbourhoodHeader
+//! [`TorqueMsg`]: crate::msg::TorqueMsg
+//! [`LeaderRequest`]: crate::msg::LeaderRequest
+//! [`LeaderMsg`]: crate::msg::LeaderMsg
+
+pub mod cleanup;
+pub mod config;
+pub mod ports;
+pub mod registry;
+pub mod signal;
+
+pub use config::{node, run_config, RunName, ICEORYX2_VERSION};
+
+/// Why an IPC operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("invalid run name `{0}`: use 1–40 letters, digits, `-` or `_`")]
+    BadRunName(String),
+    #[error("iceoryx2: {what}: {detail}")]
+    Iceoryx { what: String, detail: String },
+    #[error(
+        "the services of run `{run}` were made by a binary with another message layout \
+         ({detail}); rebuild world, agent and leader from the same sources"
+    )]
+    IncompatibleLayout { run: String, detail: String },
+    #[error("{0}")]
+    Refused(String),
+    #[error("timed out after {secs:.1} s: {what}")]
+    Timeout { secs: f64, what: String },
+    #[error("interrupted")]
+    Interrupted,
+    #[error("run registry: {0}")]
+    Registry(String),
+}
+
+/// Wraps an iceoryx2 error with what was being done.
+pub fn iox<E: std::fmt::Debug>(what: impl Into<String>) -> impl FnOnce(E) -> IpcError {
+    let what = what.into();
+    move |e| IpcError::Iceoryx {
+        what,
+        detail: format!("{e:?}"),
+    }
+}

@@ -1,0 +1,710 @@
+//! The ports of each kind of process, built from the run's service names.
+
+use super::cleanup::cleanup_dead_nodes;
+use super::config::{node, RunName};
+use super::{iox, IpcError};
+use crate::body::Body;
+use crate::msg::{LeaderMsg, LeaderRequest, NeighbourhoodHeader, TorqueMsg, LEADER_ID};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError,
+};
+use iceoryx2::service::port_factory::{event, publish_subscribe};
+use std::time::{Duration, Instant};
+
+pub type NbService = publish_subscribe::PortFactory<ipc::Service, [Body], NeighbourhoodHeader>;
+pub type TorqueService = publish_subscribe::PortFactory<ipc::Service, TorqueMsg, ()>;
+pub type LeaderRequestService = publish_subscribe::PortFactory<ipc::Service, LeaderRequest, ()>;
+pub type LeaderStateService = publish_subscribe::PortFactory<ipc::Service, LeaderMsg, ()>;
+pub type EventService = event::PortFactory<ipc::Service>;
+
+/// Ports per endpoint leave room for a restarted process while its dead
+/// predecessor has not been cleaned up yet.
+const SPARE: usize = 4;
+
+fn sname(s: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(s).map_err(iox(format!("service name {s}")))
+}
+
+/// Creates a service, replacing a stale one a killed world left behind
+/// (iceoryx2 #1584) and retrying while a clean-up runs elsewhere (#1578).
+fn create_with_retry<T>(
+    node: &Node<ipc::Service>,
+    run: &RunName,
+    name: &str,
+    pattern: MessagingPattern,
+    mut make: impl FnMut() -> Result<T, String>,
+    already_exists: impl Fn(&str) -> bool,
+) -> Result<T, IpcError> {
+    let mut last = String::new();
+    for attempt in 0..20 {
+        match make() {
+            Ok(s) => return Ok(s),
+            Err(e) => {
+                if already_exists(&e) {
+                    cleanup_dead_nodes(run);
+                    let n = sname(name)?;
+                    // SAFETY: only the world creates these services, and the
+                    // registry guarantees one live world per run name; what
+                    // exists now is the remains of a dead one.
+                    let _ = unsafe { node.force_remove_service(&n, pattern) };
+                }
+                last = e;
+                std::thread::sleep(Duration::from_millis(5 * (attempt + 1)));
+            }
+        }
+    }
+    Err(IpcError::Iceoryx {
+        what: format!("creating service {name}"),
+        detail: last,
+    })
+}
+
+/// The world's end of one agent.
+pub struct AgentLink {
+    pub id: u32,
+    pub nbhd: NbService,
+    pub nbhd_pub: Publisher<ipc::Service, [Body], NeighbourhoodHeader>,
+    pub wake: EventService,
+    pub wake_notifier: Notifier<ipc::Service>,
+    pub torque: TorqueService,
+    pub torque_sub: Subscriber<ipc::Service, TorqueMsg, ()>,
+}
+
+impl AgentLink {
+    /// The agent's ports are all there (it creates its torque publisher last).
+    pub fn present(&self) -> bool {
+        self.torque.dynamic_config().number_of_publishers() > 0
+    }
+}
+
+/// The world's end of the leader.
+pub struct LeaderLink {
+    pub request: LeaderRequestService,
+    pub request_pub: Publisher<ipc::Service, LeaderRequest, ()>,
+    pub wake: EventService,
+    pub wake_notifier: Notifier<ipc::Service>,
+    pub state: LeaderStateService,
+    pub state_sub: Subscriber<ipc::Service, LeaderMsg, ()>,
+}
+
+impl LeaderLink {
+    pub fn present(&self) -> bool {
+        self.state.dynamic_config().number_of_publishers() > 0
+    }
+}
+
+/// Every port of the world process.
+pub struct WorldPorts {
+    pub run: RunName,
+    pub ready: EventService,
+    pub ready_listener: Listener<ipc::Service>,
+    pub agents: Vec<AgentLink>,
+    pub leader: Option<LeaderLink>,
+    /// Event id that the ready service sends when a dead notifier is cleaned up.
+    pub dead_event: usize,
+    pub node: Node<ipc::Service>,
+}
+
+impl WorldPorts {
+    /// Creates every service of the run, sized for these robot ids and
+    /// neighbourhoods of up to `max_neighbours` bodies.
+    pub fn create(
+        run: &RunName,
+        ids: &[u32],
+        with_leader: bool,
+        max_neighbours: usize,
+    ) -> Result<Self, IpcError> {
+        cleanup_dead_nodes(run);
+        let node = node(run, "world")?;
+        let n = ids.len();
+        let max_id = ids.iter().copied().max().unwrap_or(0) as usize;
+        let dead_event = max_id + 1;
+        let senders = n + 1;
+        let ready_name = run.service("ready");
+        let ready = create_with_retry(
+            &node,
+            run,
+            &ready_name,
+            MessagingPattern::Event,
+            || {
+                node.service_builder(&sname(&ready_name).map_err(|e| e.to_string())?)
+                    .event()
+                    .max_notifiers(SPARE * senders)
+                    .max_listeners(SPARE)
+                    .max_nodes(SPARE * senders + SPARE)
+                    .event_id_max_value(dead_event.max(255))
+                    .notifier_dead_event(EventId::new(dead_event))
+                    .create()
+                    .map_err(|e| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let ready_listener = ready
+            .listener_builder()
+            .create()
+            .map_err(iox("world ready listener"))?;
+        let mut agents = Vec::with_capacity(n);
+        for &id in ids {
+            agents.push(Self::agent_link(&node, run, id, max_neighbours)?);
+        }
+        let leader = if with_leader {
+            Some(Self::leader_link(&node, run)?)
+        } else {
+            None
+        };
+        Ok(WorldPorts {
+            run: run.clone(),
+            ready,
+            ready_listener,
+            agents,
+            leader,
+            dead_event,
+            node,
+        })
+    }
+
+    fn agent_link(
+        node: &Node<ipc::Service>,
+        run: &RunName,
+        id: u32,
+        max_neighbours: usize,
+    ) -> Result<AgentLink, IpcError> {
+        let nb_name = run.service(&format!("nbhd/{id}"));
+        let nbhd = create_with_retry(
+            node,
+            run,
+            &nb_name,
+            MessagingPattern::PublishSubscribe,
+            || {
+                node.service_builder(&sname(&nb_name).map_err(|e| e.to_string())?)
+                    .publish_subscribe::<[Body]>()
+                    .user_header::<NeighbourhoodHeader>()
+                    .max_publishers(1)
+                    .max_subscribers(SPARE)
+                    .max_nodes(2 * SPARE)
+                    .subscriber_max_buffer_size(2)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create()
+                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let nbhd_pub = nbhd
+            .publisher_builder()
+            .initial_max_slice_len(max_neighbours.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(iox(format!("publisher of {nb_name}")))?;
+        let wake_name = run.service(&format!("wake/{id}"));
+        let wake = create_with_retry(
+            node,
+            run,
+            &wake_name,
+            MessagingPattern::Event,
+            || {
+                node.service_builder(&sname(&wake_name).map_err(|e| e.to_string())?)
+                    .event()
+                    .max_notifiers(SPARE)
+                    .max_listeners(SPARE)
+                    .max_nodes(2 * SPARE)
+                    .create()
+                    .map_err(|e| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let wake_notifier = wake
+            .notifier_builder()
+            .create()
+            .map_err(iox(format!("notifier of {wake_name}")))?;
+        let tq_name = run.service(&format!("torque/{id}"));
+        let torque = create_with_retry(
+            node,
+            run,
+            &tq_name,
+            MessagingPattern::PublishSubscribe,
+            || {
+                node.service_builder(&sname(&tq_name).map_err(|e| e.to_string())?)
+                    .publish_subscribe::<TorqueMsg>()
+                    // one live publisher: a second agent with the same id is refused
+                    .max_publishers(1)
+                    .max_subscribers(SPARE)
+                    .max_nodes(2 * SPARE)
+                    .subscriber_max_buffer_size(4)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create()
+                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let torque_sub = torque
+            .subscriber_builder()
+            .create()
+            .map_err(iox(format!("subscriber of {tq_name}")))?;
+        Ok(AgentLink {
+            id,
+            nbhd,
+            nbhd_pub,
+            wake,
+            wake_notifier,
+            torque,
+            torque_sub,
+        })
+    }
+
+    fn leader_link(node: &Node<ipc::Service>, run: &RunName) -> Result<LeaderLink, IpcError> {
+        let rq_name = run.service("leader/request");
+        let request = create_with_retry(
+            node,
+            run,
+            &rq_name,
+            MessagingPattern::PublishSubscribe,
+            || {
+                node.service_builder(&sname(&rq_name).map_err(|e| e.to_string())?)
+                    .publish_subscribe::<LeaderRequest>()
+                    .max_publishers(1)
+                    .max_subscribers(SPARE)
+                    .max_nodes(2 * SPARE)
+                    .subscriber_max_buffer_size(4)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create()
+                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let request_pub = request
+            .publisher_builder()
+            .create()
+            .map_err(iox("leader request publisher"))?;
+        let wk_name = run.service("leader/wake");
+        let wake = create_with_retry(
+            node,
+            run,
+            &wk_name,
+            MessagingPattern::Event,
+            || {
+                node.service_builder(&sname(&wk_name).map_err(|e| e.to_string())?)
+                    .event()
+                    .max_notifiers(SPARE)
+                    .max_listeners(SPARE)
+                    .max_nodes(2 * SPARE)
+                    .create()
+                    .map_err(|e| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let wake_notifier = wake
+            .notifier_builder()
+            .create()
+            .map_err(iox("leader wake notifier"))?;
+        let st_name = run.service("leader/state");
+        let state = create_with_retry(
+            node,
+            run,
+            &st_name,
+            MessagingPattern::PublishSubscribe,
+            || {
+                node.service_builder(&sname(&st_name).map_err(|e| e.to_string())?)
+                    .publish_subscribe::<LeaderMsg>()
+                    .max_publishers(1)
+                    .max_subscribers(SPARE)
+                    .max_nodes(2 * SPARE)
+                    .subscriber_max_buffer_size(4)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create()
+                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let state_sub = state
+            .subscriber_builder()
+            .create()
+            .map_err(iox("leader state subscriber"))?;
+        Ok(LeaderLink {
+            request,
+            request_pub,
+            wake,
+            wake_notifier,
+            state,
+            state_sub,
+        })
+    }
+
+    /// Publishes robot `a`'s neighbourhood and wakes its agent.
+    pub fn send_neighbourhood(
+        &self,
+        a: usize,
+        header: NeighbourhoodHeader,
+        bodies: &[Body],
+    ) -> Result<(), IpcError> {
+        let link = &self.agents[a];
+        let mut s = link
+            .nbhd_pub
+            .loan_slice_uninit(bodies.len())
+            .map_err(iox("loan of a neighbourhood"))?;
+        *s.user_header_mut() = header;
+        s.write_from_slice(bodies)
+            .send()
+            .map_err(iox("send of a neighbourhood"))?;
+        link.wake_notifier
+            .notify()
+            .map_err(iox("wake-up of an agent"))?;
+        Ok(())
+    }
+
+    /// Waits up to `timeout` for ready events; calls `f(sender id)` for each.
+    pub fn wait_ready(&self, timeout: Duration, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
+        self.ready_listener
+            .timed_wait(|a| f(a.id.as_value()), timeout)
+            .map_err(iox("waiting for torques"))?;
+        Ok(())
+    }
+
+    /// Takes whatever is pending without waiting.
+    pub fn poll_ready(&self, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
+        self.ready_listener
+            .try_wait(|a| f(a.id.as_value()))
+            .map_err(iox("polling for torques"))?;
+        Ok(())
+    }
+
+    /// Every torque agent `a` has sent since the last call, oldest first.
+    pub fn drain_torques(&self, a: usize, mut f: impl FnMut(TorqueMsg)) -> Result<(), IpcError> {
+        while let Some(s) = self.agents[a]
+            .torque_sub
+            .receive()
+            .map_err(iox("receiving a torque"))?
+        {
+            f(*s.payload());
+        }
+        Ok(())
+    }
+
+    pub fn send_leader_request(&self, req: LeaderRequest) -> Result<(), IpcError> {
+        let l = self.leader.as_ref().expect("a leader link");
+        l.request_pub
+            .send_copy(req)
+            .map_err(iox("send of a leader request"))?;
+        l.wake_notifier
+            .notify()
+            .map_err(iox("wake-up of the leader"))?;
+        Ok(())
+    }
+
+    pub fn drain_leader(&self, mut f: impl FnMut(LeaderMsg)) -> Result<(), IpcError> {
+        let l = self.leader.as_ref().expect("a leader link");
+        while let Some(s) = l.state_sub.receive().map_err(iox("receiving the leader"))? {
+            f(*s.payload());
+        }
+        Ok(())
+    }
+
+    /// Ids of the robots whose agents are not all there yet.
+    pub fn missing_agents(&self) -> Vec<u32> {
+        self.agents
+            .iter()
+            .filter(|a| !a.present())
+            .map(|a| a.id)
+            .collect()
+    }
+
+    pub fn leader_present(&self) -> bool {
+        self.leader.as_ref().is_none_or(|l| l.present())
+    }
+}
+
+/// Opens a service that the world creates, waiting while it does not exist
+/// yet; refuses at once a service of another message layout.
+fn open_retry<T, E: std::fmt::Debug>(
+    run: &RunName,
+    name: &str,
+    deadline: Instant,
+    stop: &dyn Fn() -> bool,
+    mut open: impl FnMut() -> Result<T, E>,
+    classify: impl Fn(&E) -> Retry,
+) -> Result<T, IpcError> {
+    loop {
+        match open() {
+            Ok(s) => return Ok(s),
+            Err(e) => match classify(&e) {
+                Retry::Incompatible => {
+                    return Err(IpcError::IncompatibleLayout {
+                        run: run.to_string(),
+                        detail: format!("{name}: {e:?}"),
+                    })
+                }
+                Retry::Again if Instant::now() < deadline => {
+                    if stop() {
+                        return Err(IpcError::Interrupted);
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                Retry::Again => {
+                    return Err(IpcError::Timeout {
+                        secs: 0.0,
+                        what: format!(
+                            "no world of run `{run}` appeared ({name}: {e:?}); is the world running with --run {run}?"
+                        ),
+                    })
+                }
+                Retry::Fatal => {
+                    return Err(IpcError::Iceoryx {
+                        what: format!("opening {name}"),
+                        detail: format!("{e:?}"),
+                    })
+                }
+            },
+        }
+    }
+}
+
+enum Retry {
+    Again,
+    Incompatible,
+    Fatal,
+}
+
+fn classify_pubsub(e: &PublishSubscribeOpenError) -> Retry {
+    use PublishSubscribeOpenError as E;
+    match e {
+        E::IncompatibleTypes
+        | E::IncompatibleAttributes
+        | E::IncompatibleMessagingPattern
+        | E::IncompatibleOverflowBehavior => Retry::Incompatible,
+        E::DoesNotExist
+        | E::ServiceInCorruptedState
+        | E::IsMarkedForDestruction
+        | E::HangsInCreation
+        | E::InsufficientPermissions
+        | E::Interrupt => Retry::Again,
+        _ => Retry::Fatal,
+    }
+}
+
+fn classify_event(e: &EventOpenError) -> Retry {
+    use EventOpenError as E;
+    match e {
+        E::IncompatibleMessagingPattern | E::IncompatibleAttributes => Retry::Incompatible,
+        E::DoesNotExist
+        | E::ServiceInCorruptedState
+        | E::InsufficientPermissions
+        | E::Interrupt => Retry::Again,
+        _ => {
+            // the remaining variants (marked for destruction, hangs in
+            // creation, …) pass while the world sets up or cleans up
+            let s = format!("{e:?}");
+            if s.contains("Incompatible") {
+                Retry::Incompatible
+            } else {
+                Retry::Again
+            }
+        }
+    }
+}
+
+/// Every port of an agent process.
+pub struct AgentPorts {
+    pub id: u32,
+    pub nbhd_sub: Subscriber<ipc::Service, [Body], NeighbourhoodHeader>,
+    pub wake_listener: Listener<ipc::Service>,
+    pub ready_notifier: Notifier<ipc::Service>,
+    pub torque_pub: Publisher<ipc::Service, TorqueMsg, ()>,
+    pub torque: TorqueService,
+    pub node: Node<ipc::Service>,
+}
+
+impl AgentPorts {
+    /// Opens the agent's services (waiting up to `wait` for the world) and
+    /// creates its ports, the torque publisher last: once it exists, the
+    /// world counts the agent as present. A live agent with the same id
+    /// makes this fail with a clear message.
+    pub fn open(
+        run: &RunName,
+        id: u32,
+        wait: Duration,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Self, IpcError> {
+        let node = node(run, &format!("agent-{id}"))?;
+        let deadline = Instant::now() + wait;
+        let nb_name = run.service(&format!("nbhd/{id}"));
+        let nb = sname(&nb_name)?;
+        let nbhd: NbService = open_retry(
+            run,
+            &nb_name,
+            deadline,
+            stop,
+            || {
+                node.service_builder(&nb)
+                    .publish_subscribe::<[Body]>()
+                    .user_header::<NeighbourhoodHeader>()
+                    .open()
+            },
+            classify_pubsub,
+        )?;
+        let wk_name = run.service(&format!("wake/{id}"));
+        let wk = sname(&wk_name)?;
+        let wake: EventService = open_retry(
+            run,
+            &wk_name,
+            deadline,
+            stop,
+            || node.service_builder(&wk).event().open(),
+            classify_event,
+        )?;
+        let rd_name = run.service("ready");
+        let rd = sname(&rd_name)?;
+        let ready: EventService = open_retry(
+            run,
+            &rd_name,
+            deadline,
+            stop,
+            || node.service_builder(&rd).event().open(),
+            classify_event,
+        )?;
+        let tq_name = run.service(&format!("torque/{id}"));
+        let tq = sname(&tq_name)?;
+        let torque: TorqueService = open_retry(
+            run,
+            &tq_name,
+            deadline,
+            stop,
+            || {
+                node.service_builder(&tq)
+                    .publish_subscribe::<TorqueMsg>()
+                    .open()
+            },
+            classify_pubsub,
+        )?;
+        let nbhd_sub = nbhd
+            .subscriber_builder()
+            .create()
+            .map_err(iox(format!("subscriber of {nb_name}")))?;
+        let wake_listener = wake
+            .listener_builder()
+            .create()
+            .map_err(iox(format!("listener of {wk_name}")))?;
+        let ready_notifier = ready
+            .notifier_builder()
+            .default_event_id(EventId::new(id as usize))
+            .create()
+            .map_err(iox("ready notifier"))?;
+        let torque_pub = match torque.publisher_builder().create() {
+            Ok(p) => p,
+            Err(_) => {
+                // a dead predecessor may still hold the slot: clean up, retry once
+                cleanup_dead_nodes(run);
+                torque.publisher_builder().create().map_err(|_| {
+                    IpcError::Refused(format!(
+                        "robot {id} of run `{run}` already has a live agent; stop it first (or use another id)"
+                    ))
+                })?
+            }
+        };
+        Ok(AgentPorts {
+            id,
+            nbhd_sub,
+            wake_listener,
+            ready_notifier,
+            torque_pub,
+            torque,
+            node,
+        })
+    }
+}
+
+/// Every port of the leader process.
+pub struct LeaderPorts {
+    pub request_sub: Subscriber<ipc::Service, LeaderRequest, ()>,
+    pub wake_listener: Listener<ipc::Service>,
+    pub ready_notifier: Notifier<ipc::Service>,
+    pub state_pub: Publisher<ipc::Service, LeaderMsg, ()>,
+    pub node: Node<ipc::Service>,
+}
+
+impl LeaderPorts {
+    pub fn open(run: &RunName, wait: Duration, stop: &dyn Fn() -> bool) -> Result<Self, IpcError> {
+        let node = node(run, "leader")?;
+        let deadline = Instant::now() + wait;
+        let names =
+            ["leader/request", "leader/wake", "ready", "leader/state"].map(|s| run.service(s));
+        let sn: Vec<ServiceName> = names.iter().map(|n| sname(n)).collect::<Result<_, _>>()?;
+        let request: LeaderRequestService = open_retry(
+            run,
+            &names[0],
+            deadline,
+            stop,
+            || {
+                node.service_builder(&sn[0])
+                    .publish_subscribe::<LeaderRequest>()
+                    .open()
+            },
+            classify_pubsub,
+        )?;
+        let wake: EventService = open_retry(
+            run,
+            &names[1],
+            deadline,
+            stop,
+            || node.service_builder(&sn[1]).event().open(),
+            classify_event,
+        )?;
+        let ready: EventService = open_retry(
+            run,
+            &names[2],
+            deadline,
+            stop,
+            || node.service_builder(&sn[2]).event().open(),
+            classify_event,
+        )?;
+        let state: LeaderStateService = open_retry(
+            run,
+            &names[3],
+            deadline,
+            stop,
+            || {
+                node.service_builder(&sn[3])
+                    .publish_subscribe::<LeaderMsg>()
+                    .open()
+            },
+            classify_pubsub,
+        )?;
+        let request_sub = request
+            .subscriber_builder()
+            .create()
+            .map_err(iox("leader request subscriber"))?;
+        let wake_listener = wake
+            .listener_builder()
+            .create()
+            .map_err(iox("leader wake listener"))?;
+        let ready_notifier = ready
+            .notifier_builder()
+            .default_event_id(EventId::new(LEADER_ID as usize))
+            .create()
+            .map_err(iox("leader ready notifier"))?;
+        let state_pub = match state.publisher_builder().create() {
+            Ok(p) => p,
+            Err(_) => {
+                cleanup_dead_nodes(run);
+                state.publisher_builder().create().map_err(|_| {
+                    IpcError::Refused(format!("run `{run}` already has a live leader process"))
+                })?
+            }
+        };
+        Ok(LeaderPorts {
+            request_sub,
+            wake_listener,
+            ready_notifier,
+            state_pub,
+            node,
+        })
+    }
+}

@@ -1,0 +1,190 @@
+//! The run registry: a small JSON file per running world, outside shared
+//! memory, so that a process of another build (another iceoryx2 version or
+//! message layout, which cannot even see the world's services) is told so
+//! clearly, and so that scripts can find a run's world.
+//!
+//! Location: `$FLOCK_RUNTIME_DIR/<run>/world.json`, by default
+//! `/tmp/flocksim/<run>/world.json`.
+
+use super::config::{RunName, ICEORYX2_VERSION};
+use super::IpcError;
+use crate::msg::MESSAGE_VERSION;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// What a world says about itself.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct WorldRecord {
+    pub run: String,
+    pub pid: u32,
+    pub iceoryx2: String,
+    pub message_version: u32,
+    pub robots: Vec<u32>,
+    pub leader: bool,
+    pub mode: String,
+    pub scenario: String,
+}
+
+impl WorldRecord {
+    pub fn new(run: &RunName, robots: Vec<u32>, leader: bool, mode: &str, scenario: &str) -> Self {
+        Self {
+            run: run.to_string(),
+            pid: std::process::id(),
+            iceoryx2: ICEORYX2_VERSION.into(),
+            message_version: MESSAGE_VERSION,
+            robots,
+            leader,
+            mode: mode.into(),
+            scenario: scenario.into(),
+        }
+    }
+
+    /// An error when this binary cannot talk to that world.
+    pub fn compatibility(&self) -> Result<(), IpcError> {
+        if self.iceoryx2 != ICEORYX2_VERSION || self.message_version != MESSAGE_VERSION {
+            return Err(IpcError::Refused(format!(
+                "the world of run `{}` (pid {}) was built with iceoryx2 {} and message version {}; \
+                 this binary has iceoryx2 {} and message version {}: rebuild world, agent and \
+                 leader from the same sources",
+                self.run,
+                self.pid,
+                self.iceoryx2,
+                self.message_version,
+                ICEORYX2_VERSION,
+                MESSAGE_VERSION
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn is_alive(&self) -> bool {
+        pid_alive(self.pid)
+    }
+}
+
+/// Whether a process exists (and is not a zombie we could reap).
+pub fn pid_alive(pid: u32) -> bool {
+    // SAFETY: kill with signal 0 only checks for existence.
+    let exists = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+        || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM);
+    if !exists {
+        return false;
+    }
+    // a zombie still "exists": look at its state
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(s) => s
+            .rsplit_once(')')
+            .map(|(_, rest)| !rest.trim_start().starts_with('Z'))
+            .unwrap_or(true),
+        Err(_) => true,
+    }
+}
+
+pub fn runtime_dir() -> PathBuf {
+    std::env::var_os("FLOCK_RUNTIME_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from("/tmp/flocksim"))
+}
+
+pub fn run_dir(run: &RunName) -> PathBuf {
+    runtime_dir().join(run.as_str())
+}
+
+fn world_file(run: &RunName) -> PathBuf {
+    run_dir(run).join("world.json")
+}
+
+/// Reads the record of run `run`, if there is one.
+pub fn read(run: &RunName) -> Result<Option<WorldRecord>, IpcError> {
+    let path = world_file(run);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text)
+            .map(Some)
+            .map_err(|e| IpcError::Registry(format!("{}: {e}", path.display()))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(IpcError::Registry(format!("{}: {e}", path.display()))),
+    }
+}
+
+/// Writes the record (atomically). Refuses when a live world already owns
+/// the run name.
+pub fn claim(rec: &WorldRecord) -> Result<(), IpcError> {
+    let run = RunName::new(&rec.run)?;
+    if let Some(old) = read(&run)? {
+        if old.pid != rec.pid && old.is_alive() {
+            return Err(IpcError::Refused(format!(
+                "a world of run `{}` is already running (pid {}); give this run another name with --run",
+                rec.run, old.pid
+            )));
+        }
+    }
+    let dir = run_dir(&run);
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| IpcError::Registry(format!("{}: {e}", dir.display())))?;
+    let tmp = dir.join(format!(".world.json.{}", rec.pid));
+    let text = serde_json::to_string_pretty(rec).expect("a record serialises");
+    std::fs::write(&tmp, text)
+        .and_then(|_| std::fs::rename(&tmp, world_file(&run)))
+        .map_err(|e| IpcError::Registry(format!("{}: {e}", dir.display())))
+}
+
+/// Removes the record if it is ours.
+pub fn release(run: &RunName) {
+    if let Ok(Some(rec)) = read(run) {
+        if rec.pid == std::process::id() {
+            let _ = std::fs::remove_file(world_file(run));
+            let _ = std::fs::remove_dir(run_dir(run));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn claim_read_release_and_refuse_a_live_owner() {
+        let dir = std::env::temp_dir().join(format!("flock-registry-{}", std::process::id()));
+        // SAFETY: tests in this module are the only users of this variable.
+        unsafe { std::env::set_var("FLOCK_RUNTIME_DIR", &dir) };
+        let run = RunName::new("reg-test").unwrap();
+        let rec = WorldRecord::new(&run, vec![1, 2], true, "lockstep", "x.toml");
+        claim(&rec).unwrap();
+        assert_eq!(read(&run).unwrap().unwrap(), rec);
+        assert!(rec.compatibility().is_ok());
+        // another live process owns it: refused
+        let mut other = rec.clone();
+        other.pid = 1; // init is alive
+        std::fs::write(
+            dir.join("reg-test/world.json"),
+            serde_json::to_string(&other).unwrap(),
+        )
+        .unwrap();
+        let e = claim(&rec).unwrap_err().to_string();
+        assert!(e.contains("already running"), "{e}");
+        // a dead owner is taken over
+        other.pid = 999_999_999;
+        std::fs::write(
+            dir.join("reg-test/world.json"),
+            serde_json::to_string(&other).unwrap(),
+        )
+        .unwrap();
+        claim(&rec).unwrap();
+        release(&run);
+        assert!(read(&run).unwrap().is_none());
+        let mut old = rec.clone();
+        old.message_version += 1;
+        assert!(old
+            .compatibility()
+            .unwrap_err()
+            .to_string()
+            .contains("rebuild"));
+        std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn pid_liveness() {
+        assert!(pid_alive(std::process::id()));
+        assert!(!pid_alive(999_999_999));
+    }
+}

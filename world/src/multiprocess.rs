@@ -1,0 +1,622 @@
+//! The world process's side of a multi-process run: each robot's torque
+//! comes from its own agent process, the leader's state from the leader
+//! process, over iceoryx2 (see `flock::ipc`).
+//!
+//! Two timings:
+//! - lockstep: each step waits for the torque of every live agent, as fast
+//!   as the machine allows; same trajectory, bit for bit, as in-process;
+//! - realtime: a fixed period against absolute deadlines (no drift); a
+//!   torque that misses its step's deadline is not applied late, the robot
+//!   keeps its previous torque (zero-order hold) and the miss is counted.
+
+use crate::engine::World;
+use crate::observe::{Event, ProcessReport};
+use crate::run::Controllers;
+use anyhow::{bail, Context, Result};
+use flock::body::Body;
+use flock::ipc::cleanup::cleanup_dead_nodes;
+use flock::ipc::ports::WorldPorts;
+use flock::ipc::registry::{self, pid_alive, WorldRecord};
+use flock::ipc::RunName;
+use flock::leader::advance;
+use flock::model::{brake_torque, Torque};
+use flock::msg::{
+    command, monotonic_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, LEADER_ID, WORLD_ID,
+};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+/// How the world paces the steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Timing {
+    Lockstep,
+    Realtime {
+        /// The control period (the scenario's step).
+        period: Duration,
+        /// Time kept free at the end of each period for the world's own work:
+        /// torques must arrive before `start + period − margin`.
+        margin: Duration,
+    },
+}
+
+impl Timing {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Timing::Lockstep => "lockstep",
+            Timing::Realtime { .. } => "realtime",
+        }
+    }
+}
+
+/// What happens to a robot whose controller is gone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LostPolicy {
+    /// The world applies a torque that brings the robot to rest (a motor
+    /// controller's watchdog); it stays a body the others sense.
+    #[default]
+    Brake,
+    /// Zero torque: it drifts on.
+    Coast,
+    /// The robot leaves the world (and the metrics).
+    Remove,
+}
+
+/// Options of a multi-process run.
+#[derive(Debug, Clone)]
+pub struct Options {
+    pub run: RunName,
+    pub timing: Timing,
+    /// How long to wait for every agent (and the leader) to appear.
+    pub startup_timeout: Duration,
+    /// Lockstep: after this long without progress the world checks whether
+    /// the agents it waits for are alive.
+    pub stall_check: Duration,
+    pub lost: LostPolicy,
+    /// Time constant of the brake \[s\].
+    pub brake_time: f64,
+}
+
+struct Agent {
+    id: u32,
+    /// Index of the robot in the world.
+    robot: usize,
+    alive: bool,
+    pid: Option<u32>,
+    /// Step of the torque in hand (this step), if any.
+    answered: bool,
+    misses: u64,
+    consecutive_misses: u64,
+}
+
+/// Every controller is an agent process.
+pub struct MultiProcess {
+    ports: WorldPorts,
+    opts: Options,
+    law: WireLaw,
+    agents: Vec<Agent>,
+    /// Event id (robot id) → index in `agents`.
+    by_event: BTreeMap<usize, usize>,
+    signalled: Vec<usize>,
+    events: Vec<Event>,
+    // realtime
+    t0_ns: Option<u64>,
+    step_start_ns: u64,
+    late_starts: u64,
+    max_jitter_ns: u64,
+    // the leader
+    leader_requested: Option<u64>,
+    leader_state: Option<(u64, Body)>,
+    leader_alive: bool,
+    leader_misses: u64,
+    late_torques: u64,
+    startup: Duration,
+    steps: u64,
+    _registry: RegistryGuard,
+}
+
+struct RegistryGuard(RunName);
+
+impl Drop for RegistryGuard {
+    fn drop(&mut self) {
+        registry::release(&self.0);
+    }
+}
+
+fn sleep_until_ns(t: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a timespec we own;
+    // EINTR just ends the sleep early and the caller re-checks the clock.
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
+    }
+}
+
+impl MultiProcess {
+    /// Claims the run name, creates every service sized for the scenario,
+    /// and waits until every agent and the leader are there.
+    pub fn start(w: &World, opts: Options, stop: &dyn Fn() -> bool) -> Result<Self> {
+        let sc = &w.scenario;
+        match flock::ipc::config::raise_nofile_limit() {
+            Ok((_, after)) if (after as usize) < 16 * sc.n() + 64 => eprintln!(
+                "warning: only {after} open files allowed; {} agents need about {}",
+                sc.n(),
+                12 * sc.n() + 64
+            ),
+            Ok(_) => {}
+            Err(e) => eprintln!("warning: cannot raise the open-file limit: {e}"),
+        }
+        let rec = WorldRecord::new(
+            &opts.run,
+            sc.ids.clone(),
+            sc.leader.is_some(),
+            opts.timing.name(),
+            &sc.name,
+        );
+        registry::claim(&rec)?;
+        let guard = RegistryGuard(opts.run.clone());
+        // the most neighbours a robot can have: every other robot, the
+        // leader and every β-agent
+        let max_nb = (sc.n() - 1) + 1 + sc.obstacles.len();
+        let ports = WorldPorts::create(&opts.run, &sc.ids, sc.leader.is_some(), max_nb.min(256))
+            .context("creating the run's services")?;
+        let agents: Vec<Agent> = sc
+            .ids
+            .iter()
+            .enumerate()
+            .map(|(i, &id)| Agent {
+                id,
+                robot: i,
+                alive: true,
+                pid: None,
+                answered: false,
+                misses: 0,
+                consecutive_misses: 0,
+            })
+            .collect();
+        let by_event = sc
+            .ids
+            .iter()
+            .enumerate()
+            .map(|(a, &id)| (id as usize, a))
+            .collect();
+        let t = Instant::now();
+        loop {
+            let missing = ports.missing_agents();
+            let leader_ok = ports.leader_present();
+            if missing.is_empty() && leader_ok {
+                break;
+            }
+            if stop() {
+                bail!("interrupted while waiting for the agents");
+            }
+            if t.elapsed() > opts.startup_timeout {
+                let mut what = Vec::new();
+                if !missing.is_empty() {
+                    what.push(format!("the agents of robots {}", list(&missing)));
+                }
+                if !leader_ok {
+                    what.push("the leader".to_string());
+                }
+                bail!(
+                    "after {:.0} s still waiting for {} of run `{}`: start them with `agent --run {} --id <i>` (and `leader --run {} --scenario …`), or use scripts/spawn.sh",
+                    opts.startup_timeout.as_secs_f64(),
+                    what.join(" and "),
+                    opts.run,
+                    opts.run,
+                    opts.run
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(MultiProcess {
+            law: WireLaw::from(&sc.law),
+            ports,
+            agents,
+            by_event,
+            signalled: Vec::new(),
+            events: Vec::new(),
+            t0_ns: None,
+            step_start_ns: 0,
+            late_starts: 0,
+            max_jitter_ns: 0,
+            leader_requested: None,
+            leader_state: None,
+            leader_alive: true,
+            leader_misses: 0,
+            late_torques: 0,
+            startup: t.elapsed(),
+            steps: 0,
+            opts,
+            _registry: guard,
+        })
+    }
+
+    fn event(&mut self, w: &World, kind: &str, robot: Option<u32>, detail: String) {
+        self.events.push(Event {
+            step: w.k,
+            t: crate::observe::Stamp::new(w.t(), w.scenario.step),
+            kind: kind.to_string(),
+            robot,
+            detail,
+        });
+    }
+
+    fn request_leader(&mut self, w: &World, k: u64) -> Result<()> {
+        if self.ports.leader.is_none() || self.leader_requested == Some(k) || k > w.scenario.steps {
+            return Ok(());
+        }
+        self.ports.send_leader_request(LeaderRequest {
+            step: k,
+            sender: WORLD_ID,
+            command: command::STEP,
+            t: w.scenario.time(k),
+            t_publish_ns: monotonic_ns(),
+        })?;
+        self.leader_requested = Some(k);
+        Ok(())
+    }
+
+    fn take_leader(&mut self, k: u64) -> Result<bool> {
+        let mut got = None;
+        self.ports.drain_leader(|m| {
+            if m.step == k {
+                got = Some(m.state);
+            }
+        })?;
+        if let Some(s) = got {
+            self.leader_state = Some((k, s));
+            return Ok(true);
+        }
+        Ok(matches!(self.leader_state, Some((s, _)) if s == k))
+    }
+
+    /// Marks the agents whose process is gone and cleans up after them.
+    /// The cheap check looks at the pids the agents reported; the full one
+    /// also lists the run's nodes (a few ms) and removes dead ones' resources.
+    fn check_liveness(&mut self, w: &World, full: bool) {
+        let any_dead_pid = self
+            .agents
+            .iter()
+            .any(|a| a.alive && !a.answered && a.pid.is_some_and(|p| !pid_alive(p)));
+        let dead_nodes = if full || any_dead_pid {
+            cleanup_dead_nodes(&self.opts.run)
+        } else {
+            Vec::new()
+        };
+        let mut lost = Vec::new();
+        for (a, ag) in self.agents.iter().enumerate() {
+            if !ag.alive || ag.answered {
+                continue;
+            }
+            let by_pid = ag.pid.is_some_and(|p| !pid_alive(p));
+            let by_node = dead_nodes
+                .iter()
+                .any(|n| n.ends_with(&format!("/agent-{}", ag.id)));
+            let gone = !self.ports.agents[a].present();
+            if by_pid || by_node || gone {
+                lost.push(a);
+            }
+        }
+        for a in lost {
+            self.agents[a].alive = false;
+            self.agents[a].pid = None;
+            let id = self.agents[a].id;
+            let policy = self.opts.lost;
+            self.event(
+                w,
+                "agent_lost",
+                Some(id),
+                format!("controller gone; robot {policy:?}").to_lowercase(),
+            );
+        }
+        if self.ports.leader.is_some() && !self.ports.leader_present() && self.leader_alive {
+            self.leader_alive = false;
+            self.event(
+                w,
+                "leader_lost",
+                None,
+                "extrapolating the leader from its last state".into(),
+            );
+        }
+    }
+
+    fn lost_torque(&self, w: &World, i: usize) -> Torque {
+        match self.opts.lost {
+            LostPolicy::Brake => {
+                brake_torque(&w.robots[i], self.opts.brake_time, &w.scenario.params)
+            }
+            LostPolicy::Coast | LostPolicy::Remove => [0.0, 0.0],
+        }
+    }
+}
+
+fn list(ids: &[u32]) -> String {
+    ids.iter()
+        .map(|i| i.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl Controllers for MultiProcess {
+    fn begin_step(&mut self, w: &World) -> Result<Option<Body>> {
+        let k = w.k;
+        if let Timing::Realtime { period, .. } = self.opts.timing {
+            let p = period.as_nanos() as u64;
+            let t0 = *self.t0_ns.get_or_insert_with(monotonic_ns);
+            let target = t0 + k * p;
+            sleep_until_ns(target);
+            let mut now = monotonic_ns();
+            while now < target {
+                sleep_until_ns(target);
+                now = monotonic_ns();
+            }
+            let jitter = now - target;
+            self.max_jitter_ns = self.max_jitter_ns.max(jitter);
+            if jitter > p {
+                self.late_starts += 1;
+            }
+            self.step_start_ns = target;
+        } else {
+            self.step_start_ns = monotonic_ns();
+        }
+        // agents that came back take their robot again
+        for a in 0..self.agents.len() {
+            let ag = &self.agents[a];
+            if !ag.alive && w.active[ag.robot] && self.ports.agents[a].present() {
+                self.agents[a].alive = true;
+                self.agents[a].consecutive_misses = 0;
+                let id = self.agents[a].id;
+                self.event(w, "agent_rejoined", Some(id), String::new());
+            }
+        }
+        if self.ports.leader.is_none() {
+            return Ok(None);
+        }
+        if !self.leader_alive && self.ports.leader_present() {
+            self.leader_alive = true;
+            self.event(w, "leader_rejoined", None, String::new());
+        }
+        self.request_leader(w, k)?;
+        let deadline = match self.opts.timing {
+            // the leader answers within a fraction of the period, or is extrapolated
+            Timing::Realtime { period, .. } => Instant::now() + period / 4,
+            Timing::Lockstep => Instant::now() + Duration::from_secs(3600),
+        };
+        let mut last_check = Instant::now();
+        while self.leader_alive && !self.take_leader(k)? {
+            let now = Instant::now();
+            if now >= deadline {
+                break;
+            }
+            self.ports
+                .wait_ready((deadline - now).min(Duration::from_millis(10)), |id| {
+                    self.signalled.push(id)
+                })?;
+            self.signalled.retain(|&id| id != LEADER_ID as usize);
+            if last_check.elapsed() > self.opts.stall_check {
+                last_check = Instant::now();
+                self.check_liveness(w, true);
+            }
+        }
+        match self.leader_state {
+            Some((s, b)) if s == k => Ok(Some(b)),
+            Some((s, b)) => {
+                self.leader_misses += 1;
+                // dead or late: extrapolate by its own kinematics
+                let dt = w.scenario.time(k) - w.scenario.time(s);
+                Ok(Some(advance(b, dt, w.scenario.params.d)))
+            }
+            None => {
+                // never heard of: the scenario's profile at t_k
+                self.leader_misses += 1;
+                Ok(w.leader_profile()
+                    .map(|p| p.state_at(w.t(), w.scenario.params.d)))
+            }
+        }
+    }
+
+    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
+        let k = w.k;
+        let t = w.t();
+        let broadcast = w.leader_broadcast();
+        let t_pub = monotonic_ns();
+        for a in 0..self.agents.len() {
+            let ag = &mut self.agents[a];
+            ag.answered = false;
+            let i = ag.robot;
+            if !ag.alive || !w.active[i] {
+                continue;
+            }
+            let bodies = w.neighbourhoods().bodies(i);
+            let header = NeighbourhoodHeader {
+                step: k,
+                sender: WORLD_ID,
+                robot: ag.id,
+                command: command::STEP,
+                count: bodies.len() as u32,
+                t_publish_ns: t_pub,
+                t,
+                own: Body::of_robot(&w.robots[i]),
+                leader_broadcast: broadcast.unwrap_or([0.0, 0.0]),
+                has_leader_broadcast: broadcast.is_some() as u32,
+                _pad: 0,
+                law: self.law,
+            };
+            self.ports.send_neighbourhood(a, header, bodies)?;
+        }
+        // the leader's next state travels while the agents compute
+        if k < w.scenario.steps {
+            self.request_leader(w, k + 1)?;
+        }
+        let deadline = match self.opts.timing {
+            Timing::Realtime { period, margin } => {
+                Some(self.step_start_ns + period.as_nanos() as u64 - margin.as_nanos() as u64)
+            }
+            Timing::Lockstep => None,
+        };
+        let mut pending = self
+            .agents
+            .iter()
+            .filter(|ag| ag.alive && w.active[ag.robot])
+            .count();
+        let mut last_progress = Instant::now();
+        let mut signalled = std::mem::take(&mut self.signalled);
+        while pending > 0 {
+            let wait = match deadline {
+                Some(d) => {
+                    let now = monotonic_ns();
+                    if now >= d {
+                        break;
+                    }
+                    Duration::from_nanos(d - now).min(Duration::from_millis(10))
+                }
+                None => Duration::from_millis(10),
+            };
+            self.ports.wait_ready(wait, |id| signalled.push(id))?;
+            let stalled = last_progress.elapsed() > self.opts.stall_check;
+            if stalled {
+                // an event may have been merged away: look at everyone pending
+                signalled.extend(
+                    self.agents
+                        .iter()
+                        .filter(|a| !a.answered)
+                        .map(|a| a.id as usize),
+                );
+            }
+            for id in signalled.drain(..) {
+                let Some(&a) = self.by_event.get(&id) else {
+                    continue;
+                };
+                let mut fresh = None;
+                let mut late = 0;
+                let mut pid = None;
+                self.ports.drain_torques(a, |m| {
+                    pid = Some(m.pid);
+                    if m.step == k {
+                        fresh = Some(m.tau);
+                    } else {
+                        late += 1;
+                    }
+                })?;
+                self.late_torques += late;
+                let ag = &mut self.agents[a];
+                if let Some(p) = pid {
+                    ag.pid = Some(p);
+                }
+                if let (Some(tau), false) = (fresh, ag.answered) {
+                    if ag.alive && w.active[ag.robot] {
+                        torques[ag.robot] = tau;
+                        ag.answered = true;
+                        ag.consecutive_misses = 0;
+                        pending -= 1;
+                        last_progress = Instant::now();
+                    }
+                }
+            }
+            if stalled && pending > 0 {
+                last_progress = Instant::now();
+                self.check_liveness(w, true);
+                pending = self
+                    .agents
+                    .iter()
+                    .filter(|ag| ag.alive && w.active[ag.robot] && !ag.answered)
+                    .count();
+            }
+        }
+        self.signalled = signalled;
+        // misses (realtime) and robots without a controller
+        let mut check = None;
+        for a in 0..self.agents.len() {
+            let (i, alive, answered, id) = {
+                let ag = &self.agents[a];
+                (ag.robot, ag.alive, ag.answered, ag.id)
+            };
+            if !w.active[i] {
+                continue;
+            }
+            if !alive {
+                if self.opts.lost == LostPolicy::Remove {
+                    w.active[i] = false;
+                    self.event(w, "robot_removed", Some(id), String::new());
+                } else {
+                    torques[i] = self.lost_torque(w, i);
+                }
+            } else if !answered {
+                // zero-order hold: the previous torque stays
+                let ag = &mut self.agents[a];
+                ag.misses += 1;
+                ag.consecutive_misses += 1;
+                let full = ag.consecutive_misses >= 3;
+                check = Some(check.unwrap_or(false) | full);
+                self.event(w, "deadline_miss", Some(id), String::new());
+            }
+        }
+        if let Some(full) = check {
+            self.check_liveness(w, full);
+        }
+        self.steps += 1;
+        Ok(())
+    }
+
+    fn events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn finish(&mut self, _w: &World) -> Result<()> {
+        // tell every process the run is over
+        for a in 0..self.agents.len() {
+            let header = NeighbourhoodHeader {
+                command: command::STOP,
+                robot: self.agents[a].id,
+                t_publish_ns: monotonic_ns(),
+                ..Default::default()
+            };
+            let _ = self.ports.send_neighbourhood(a, header, &[]);
+        }
+        if self.ports.leader.is_some() {
+            let _ = self.ports.send_leader_request(LeaderRequest {
+                command: command::STOP,
+                t_publish_ns: monotonic_ns(),
+                ..Default::default()
+            });
+        }
+        Ok(())
+    }
+
+    fn report(&self) -> Option<ProcessReport> {
+        let misses: u64 = self.agents.iter().map(|a| a.misses).sum();
+        Some(ProcessReport {
+            run: self.opts.run.to_string(),
+            timing: self.opts.timing.name().to_string(),
+            agents: self.agents.len(),
+            startup_seconds: self.startup.as_secs_f64(),
+            steps: self.steps,
+            deadline_misses: misses,
+            deadline_miss_rate: if self.steps > 0 {
+                misses as f64 / (self.steps as f64 * self.agents.len().max(1) as f64)
+            } else {
+                0.0
+            },
+            misses_per_agent: self
+                .agents
+                .iter()
+                .filter(|a| a.misses > 0)
+                .map(|a| (a.id, a.misses))
+                .collect(),
+            late_torques: self.late_torques,
+            late_step_starts: self.late_starts,
+            max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,
+            leader_misses: self.leader_misses,
+            lost_policy: self.opts.lost,
+        })
+    }
+}

@@ -1,1 +1,296 @@
+//! Harness for the end-to-end tests: builds the three binaries, starts
+//! processes with unique run names, bounds every wait, kills what it started
+//! (by pid) and checks that no iceoryx2 resource of the run is left.
 
+use flock::ipc::RunName;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+pub struct Bins {
+    pub world: PathBuf,
+    pub agent: PathBuf,
+    pub leader: PathBuf,
+}
+
+/// The world, agent and leader binaries of this build profile, built once
+/// per test binary (cargo does nothing when they are up to date).
+pub fn bins() -> &'static Bins {
+    static BINS: OnceLock<Bins> = OnceLock::new();
+    BINS.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test executable path");
+        // …/target/<profile>/deps/<test>
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>");
+        let target_dir = profile_dir.parent().expect("target dir");
+        let release = profile_dir.file_name().is_some_and(|n| n == "release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args([
+            "build",
+            "-q",
+            "-p",
+            "flock-world",
+            "-p",
+            "flock-agent",
+            "-p",
+            "flock-leader",
+            "--bins",
+        ])
+        .arg("--target-dir")
+        .arg(target_dir)
+        .current_dir(workspace());
+        if release {
+            cmd.arg("--release");
+        }
+        let st = cmd.status().expect("running cargo build");
+        assert!(st.success(), "building the binaries failed");
+        Bins {
+            world: profile_dir.join("world"),
+            agent: profile_dir.join("agent"),
+            leader: profile_dir.join("leader"),
+        }
+    })
+}
+
+pub fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+pub fn scenario(name: &str) -> PathBuf {
+    workspace().join("scenarios").join(name)
+}
+
+/// A run name no other test (or test process) uses.
+pub fn unique_run(tag: &str) -> String {
+    static N: AtomicU32 = AtomicU32::new(0);
+    let tag: String = tag
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .take(16)
+        .collect();
+    format!(
+        "t{}-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::SeqCst),
+        tag
+    )
+}
+
+/// A fresh temporary folder, removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> Self {
+        let p = std::env::temp_dir().join(format!("flock-e2e-{}", unique_run(tag)));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).expect("temp dir");
+        TempDir(p)
+    }
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Processes a test started; every one is killed (SIGKILL, by pid) and
+/// reaped on drop, whatever happened.
+#[derive(Default)]
+pub struct Procs {
+    pub list: Vec<(String, Child)>,
+}
+
+impl Procs {
+    pub fn spawn(&mut self, label: &str, cmd: &mut Command) -> u32 {
+        let child = cmd
+            .stdin(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {label}: {e}"));
+        let pid = child.id();
+        self.list.push((label.to_string(), child));
+        pid
+    }
+
+    pub fn get(&mut self, label: &str) -> &mut Child {
+        &mut self
+            .list
+            .iter_mut()
+            .find(|(l, _)| l == label)
+            .expect("a started process")
+            .1
+    }
+
+    /// Waits for `label` to exit, at most `timeout`.
+    pub fn wait(&mut self, label: &str, timeout: Duration) -> Option<ExitStatus> {
+        wait_timeout(self.get(label), timeout)
+    }
+
+    /// Waits for every process to exit, at most `timeout` in all; returns
+    /// the labels of those still running (which are then killed).
+    pub fn wait_all(&mut self, timeout: Duration) -> Vec<String> {
+        let end = Instant::now() + timeout;
+        let mut stuck = Vec::new();
+        for (label, c) in &mut self.list {
+            let left = end.saturating_duration_since(Instant::now());
+            if wait_timeout(c, left).is_none() {
+                stuck.push(label.clone());
+            }
+        }
+        self.kill_all();
+        stuck
+    }
+
+    pub fn kill(&mut self, label: &str, signal: i32) {
+        let pid = self.get(label).id();
+        // SAFETY: a signal to a child we started and have not reaped.
+        unsafe {
+            libc::kill(pid as libc::pid_t, signal);
+        }
+    }
+
+    pub fn kill_all(&mut self) {
+        for (_, c) in &mut self.list {
+            if c.try_wait().ok().flatten().is_none() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+impl Drop for Procs {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}
+
+pub fn wait_timeout(c: &mut Child, timeout: Duration) -> Option<ExitStatus> {
+    let end = Instant::now() + timeout;
+    loop {
+        if let Ok(Some(st)) = c.try_wait() {
+            return Some(st);
+        }
+        if Instant::now() >= end {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits until `f` holds, at most `timeout`.
+pub fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if f() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    f()
+}
+
+/// Everything of run `run` still in iceoryx2 (after cleaning up what dead
+/// processes left, as a user's `world clean` would).
+pub fn leftovers(run: &str) -> Vec<String> {
+    let r = RunName::new(run).expect("run name");
+    flock::ipc::cleanup::leftovers(&r)
+}
+
+/// Asserts that nothing of the run remains, cleaning what killed processes
+/// left first (a killed process cannot clean after itself).
+pub fn assert_clean(run: &str) {
+    let r = RunName::new(run).expect("run name");
+    let _ = flock::ipc::cleanup::clean_run(&r);
+    let left = flock::ipc::cleanup::leftovers(&r);
+    assert!(left.is_empty(), "run {run} left: {left:?}");
+    assert!(
+        !flock::ipc::registry::run_dir(&r)
+            .join("world.json")
+            .exists(),
+        "run {run} left its registry entry"
+    );
+}
+
+/// Asserts that nothing of the run remains *without* cleaning first: the
+/// processes must have removed everything themselves.
+pub fn assert_left_nothing(run: &str) {
+    let left = leftovers(run);
+    assert!(left.is_empty(), "run {run} left: {left:?}");
+}
+
+/// A `world run` command of a multi-process run.
+pub fn world_cmd(scenario: &Path, mode: &str, run: &str, out: &Path) -> Command {
+    let mut c = Command::new(&bins().world);
+    c.arg("run")
+        .arg(scenario)
+        .args([
+            "--mode",
+            mode,
+            "--run",
+            run,
+            "--quiet",
+            "--force",
+            "--startup-timeout",
+            "60",
+        ])
+        .arg("--out")
+        .arg(out);
+    c
+}
+
+pub fn agent_cmd(run: &str, id: u32) -> Command {
+    let mut c = Command::new(&bins().agent);
+    c.args(["--run", run, "--id", &id.to_string(), "--wait-world", "60"]);
+    c
+}
+
+pub fn leader_cmd(run: &str, scenario: &Path) -> Command {
+    let mut c = Command::new(&bins().leader);
+    c.args(["--run", run, "--wait-world", "60", "--scenario"])
+        .arg(scenario);
+    c
+}
+
+/// Starts a whole flock: the world, then the leader and one agent per robot.
+pub fn start_flock(procs: &mut Procs, scenario: &Path, mode: &str, run: &str, out: &Path) {
+    let sc = flock::Scenario::load(scenario).expect("scenario");
+    procs.spawn("world", &mut world_cmd(scenario, mode, run, out));
+    if sc.leader.is_some() {
+        procs.spawn("leader", &mut leader_cmd(run, scenario));
+    }
+    for id in &sc.ids {
+        procs.spawn(&format!("agent-{id}"), &mut agent_cmd(run, *id));
+    }
+}
+
+pub fn summary(out: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json parses")
+}
+
+/// Runs a scenario in-process (through the library) into `out`.
+pub fn in_process(scenario: &Path, out: &Path) -> world::observe::Summary {
+    let sc = flock::Scenario::load(scenario).expect("scenario");
+    let w = world::World::new(sc);
+    let mut o = world::output::RunOutput::create(out, &w, world::output::LogOptions::default())
+        .expect("output");
+    world::run(
+        w,
+        &mut world::InProcess,
+        &mut o,
+        "in-process",
+        &mut (),
+        &|| false,
+    )
+    .expect("in-process run")
+    .summary
+}

@@ -19,6 +19,10 @@ pub struct Options {
     /// After the world is gone, wait for a new world of the same run
     /// instead of exiting.
     pub wait_again: bool,
+    /// Write every neighbour the agent receives to this CSV file
+    /// (`step,x,y,theta,v,omega`; a step with no neighbour gives one row
+    /// with empty fields): what this robot saw.
+    pub trace: Option<std::path::PathBuf>,
 }
 
 /// Why the agent stopped.
@@ -88,6 +92,22 @@ pub fn run(opts: &Options) -> Result<Exit, IpcError> {
 }
 
 fn serve(ports: &AgentPorts, opts: &Options) -> Result<Exit, IpcError> {
+    use std::io::Write;
+    let mut trace = match &opts.trace {
+        Some(p) => {
+            let f = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(p)
+                .map_err(|e| {
+                    IpcError::Refused(format!("cannot open trace file {}: {e}", p.display()))
+                })?;
+            let mut w = std::io::BufWriter::new(f);
+            let _ = writeln!(w, "step,x,y,theta,v,omega");
+            Some(w)
+        }
+        None => None,
+    };
     let mut last_message = Instant::now();
     let mut law_cache: Option<(flock::msg::WireLaw, flock::Law)> = None;
     loop {
@@ -120,7 +140,22 @@ fn serve(ports: &AgentPorts, opts: &Options) -> Result<Exit, IpcError> {
         last_message = Instant::now();
         let h = *sample.user_header();
         if h.command == command::STOP {
+            if let Some(t) = trace.as_mut() {
+                let _ = t.flush();
+            }
             return Ok(Exit::Stopped);
+        }
+        if let Some(t) = trace.as_mut() {
+            if sample.payload().is_empty() {
+                let _ = writeln!(t, "{},,,,,", h.step);
+            }
+            for b in sample.payload() {
+                let _ = writeln!(
+                    t,
+                    "{},{},{},{},{},{}",
+                    h.step, b.p[0], b.p[1], b.theta, b.v, b.omega
+                );
+            }
         }
         let law = match &law_cache {
             Some((w, l)) if *w == h.law => *l,

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
+    args_override_self = true,
     name = "agent",
     version,
     about = "One robot's controller: neighbourhood in, wheel torques out"
@@ -22,6 +23,9 @@ struct Cli {
     /// When the world disappears, wait for a new world of the same run.
     #[arg(long)]
     wait: bool,
+    /// Write every neighbour received to this CSV file (what the robot saw).
+    #[arg(long)]
+    trace: Option<std::path::PathBuf>,
 }
 
 fn main() {
@@ -38,6 +42,7 @@ fn main() {
         id: cli.id,
         wait_world: Duration::from_secs_f64(cli.wait_world.max(0.0)),
         wait_again: cli.wait,
+        trace: cli.trace.clone(),
     };
     match agent::run(&opts) {
         Ok(agent::Exit::Stopped) | Ok(agent::Exit::Signal) => {}

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
+    args_override_self = true,
     name = "leader",
     version,
     about = "The virtual leader: publishes its state for each world step"

@@ -7,6 +7,8 @@ pub mod generate;
 pub mod multiprocess;
 pub mod observe;
 pub mod output;
+pub mod plot;
+pub mod progress;
 pub mod run;
 
 pub use engine::World;

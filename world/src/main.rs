@@ -12,6 +12,7 @@ use world::{engine::World, generate, run};
 
 #[derive(Parser)]
 #[command(
+    args_override_self = true,
     name = "world",
     version,
     about = "Flocking of non-holonomic robots: the world process"
@@ -24,6 +25,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scenario and write its output folder.
+    #[command(args_override_self = true)]
     Run(RunArgs),
     /// Write a lattice scenario (N robots, seeded headings) for scale runs.
     Generate {

@@ -197,5 +197,24 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
+    if let Some(p) = &s.processes {
+        writeln!(
+            o,
+            "  processes ({}, run `{}`): {} agents, start-up {:.2} s, deadline misses {} ({:.3} %), leader extrapolated {} times, max start jitter {:.2} ms",
+            p.timing,
+            p.run,
+            p.agents,
+            p.startup_seconds,
+            p.deadline_misses,
+            100.0 * p.deadline_miss_rate,
+            p.leader_misses,
+            p.max_start_jitter_ms
+        )
+        .ok();
+    }
+    if !s.events.is_empty() {
+        let ev: Vec<String> = s.events.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        writeln!(o, "  events: {}", ev.join(", ")).ok();
+    }
     o
 }

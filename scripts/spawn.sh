@@ -1,0 +1,115 @@
+#!/usr/bin/env bash
+# Start a multi-process flock: one world, the leader (when the scenario has
+# one) and one agent process per robot; wait for the run to end; on Ctrl-C
+# stop everything it started. Leaves no process and no shared memory behind.
+#
+#   scripts/spawn.sh <scenario.toml> [--mode lockstep|realtime] --out <dir> [--run <name>] [-- <world options>]
+#
+# Environment: FLOCK_PROFILE=release (default) or debug selects the build.
+set -uo pipefail
+
+usage() {
+    sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'
+    exit "${1:-2}"
+}
+
+SCEN="" MODE="lockstep" OUT="" RUN="" EXTRA=()
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --mode) MODE="${2:-}"; shift 2 ;;
+        --mode=*) MODE="${1#*=}"; shift ;;
+        --out) OUT="${2:-}"; shift 2 ;;
+        --out=*) OUT="${1#*=}"; shift ;;
+        --run) RUN="${2:-}"; shift 2 ;;
+        --run=*) RUN="${1#*=}"; shift ;;
+        -h|--help) usage 0 ;;
+        --) shift; EXTRA=("$@"); break ;;
+        -*) echo "spawn.sh: unknown option $1" >&2; usage ;;
+        *) if [ -z "$SCEN" ]; then SCEN="$1"; shift; else echo "spawn.sh: unexpected argument $1" >&2; usage; fi ;;
+    esac
+done
+[ -n "$SCEN" ] || { echo "spawn.sh: no scenario given" >&2; usage; }
+[ -n "$OUT" ] || { echo "spawn.sh: --out <dir> is required" >&2; usage; }
+[ -f "$SCEN" ] || { echo "spawn.sh: no such scenario file: $SCEN" >&2; exit 2; }
+case "$MODE" in lockstep|realtime) ;; *) echo "spawn.sh: --mode must be lockstep or realtime, not '$MODE'" >&2; exit 2 ;; esac
+
+ROOT="$(cd "$(dirname "$0")/.." && pwd)"
+PROFILE="${FLOCK_PROFILE:-release}"
+case "$PROFILE" in
+    release) BUILD_FLAGS=(--release) ;;
+    debug) BUILD_FLAGS=() ;;
+    *) echo "spawn.sh: FLOCK_PROFILE must be release or debug" >&2; exit 2 ;;
+esac
+BIN="$ROOT/target/$PROFILE"
+(cd "$ROOT" && cargo build -q "${BUILD_FLAGS[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
+    echo "spawn.sh: build failed" >&2; exit 1; }
+
+# what the scenario holds (this also validates it: a bad file stops here)
+IDS="$("$BIN/world" info "$SCEN" --ids)" || exit 2
+HAS_LEADER="$("$BIN/world" info "$SCEN" --has-leader)" || exit 2
+[ -n "$RUN" ] || RUN="$("$BIN/world" info "$SCEN" --run-name)"
+N=$(wc -w <<<"$IDS")
+
+WORLD_PID="" CHILD_PIDS=() STOPPING=0
+stop_children() {
+    # the processes end by themselves when the world tells them; give them
+    # a moment, then make sure
+    local deadline=$((SECONDS + 5))
+    while [ $SECONDS -lt $deadline ]; do
+        local alive=0
+        for p in "${CHILD_PIDS[@]}"; do kill -0 "$p" 2>/dev/null && alive=1 && break; done
+        [ $alive -eq 0 ] && break
+        sleep 0.1
+    done
+    for p in "${CHILD_PIDS[@]}"; do kill -TERM "$p" 2>/dev/null; done
+    sleep 0.3
+    for p in "${CHILD_PIDS[@]}"; do kill -KILL "$p" 2>/dev/null; done
+    wait 2>/dev/null
+    "$BIN/world" clean --run "$RUN" >/dev/null 2>&1
+}
+on_signal() {
+    STOPPING=1
+    echo "spawn.sh: stopping run '$RUN'" >&2
+    [ -n "$WORLD_PID" ] && kill -INT "$WORLD_PID" 2>/dev/null
+}
+trap on_signal INT TERM
+
+echo "spawn.sh: run '$RUN' ($MODE): world, ${N} agents$([ "$HAS_LEADER" = yes ] && echo ", leader") → $OUT" >&2
+"$BIN/world" run "$SCEN" --mode "$MODE" --run "$RUN" --out "$OUT" "${EXTRA[@]}" &
+WORLD_PID=$!
+# the world has claimed the output folder once it copied the scenario into it
+for _ in $(seq 1 200); do
+    [ -f "$OUT/scenario.toml" ] && break
+    kill -0 "$WORLD_PID" 2>/dev/null || break
+    sleep 0.05
+done
+if ! kill -0 "$WORLD_PID" 2>/dev/null; then
+    wait "$WORLD_PID"; rc=$?
+    echo "spawn.sh: the world did not start (exit $rc)" >&2
+    exit $rc
+fi
+LOGS="$OUT/logs"
+mkdir -p "$LOGS"
+if [ "$HAS_LEADER" = yes ]; then
+    "$BIN/leader" --run "$RUN" --scenario "$SCEN" >"$LOGS/leader.log" 2>&1 &
+    CHILD_PIDS+=($!)
+fi
+for id in $IDS; do
+    "$BIN/agent" --run "$RUN" --id "$id" >"$LOGS/agent-$id.log" 2>&1 &
+    CHILD_PIDS+=($!)
+done
+
+# wait for the world (a trapped signal interrupts `wait`: wait again)
+rc=0
+while :; do
+    wait "$WORLD_PID"; rc=$?
+    kill -0 "$WORLD_PID" 2>/dev/null || break
+done
+stop_children
+# process logs that say nothing are not worth keeping
+find "$LOGS" -type f -empty -delete 2>/dev/null
+rmdir "$LOGS" 2>/dev/null
+if [ $STOPPING -eq 1 ] && [ $rc -eq 0 ]; then
+    echo "spawn.sh: stopped; the output up to the last step is in $OUT" >&2
+fi
+exit $rc

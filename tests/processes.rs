@@ -1,0 +1,407 @@
+//! Multi-process runs with real world, agent and leader processes
+//! (lockstep mode; the realtime ones are in `realtime.rs`).
+
+use flock_tests::*;
+use std::time::Duration;
+
+fn lockstep_matches_in_process(name: &str) {
+    let run = unique_run(name);
+    let dir = TempDir::new(name);
+    let (mp, ip) = (dir.path().join("mp"), dir.path().join("ip"));
+    std::fs::create_dir_all(&ip).unwrap();
+    let scen = scenario(name);
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "lockstep", &run, &mp);
+    let st = procs
+        .wait("world", Duration::from_secs(300))
+        .expect("the world finishes");
+    assert!(st.success(), "world exit {st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(
+        stuck.is_empty(),
+        "still running after the world ended: {stuck:?}"
+    );
+    in_process(&scen, &ip);
+    for f in ["trajectory.csv", "metrics.csv"] {
+        let a = std::fs::read(mp.join(f)).unwrap();
+        let b = std::fs::read(ip.join(f)).unwrap();
+        assert!(
+            a == b,
+            "{name}: {f} differs between lockstep and in-process"
+        );
+    }
+    if scen.to_string_lossy().contains("ch5") {
+        assert!(!mp.join("leader.csv").exists());
+    } else {
+        assert_eq!(
+            std::fs::read(mp.join("leader.csv")).unwrap(),
+            std::fs::read(ip.join("leader.csv")).unwrap()
+        );
+    }
+    let s = summary(&mp);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["processes"]["timing"], "lockstep");
+    assert_eq!(s["processes"]["deadline_misses"], 0);
+    assert_left_nothing(&run);
+}
+
+#[test]
+fn lockstep_equals_in_process_ch5() {
+    lockstep_matches_in_process("thesis-ch5.toml");
+}
+
+#[test]
+fn lockstep_equals_in_process_ch6() {
+    lockstep_matches_in_process("thesis-ch6.toml");
+}
+
+#[test]
+fn lockstep_equals_in_process_ch7() {
+    lockstep_matches_in_process("thesis-ch7.toml");
+}
+
+const FOUR_ROBOTS: &str = r#"
+name = "far-away"
+algorithm = "flocking"
+duration = 1.0
+[network]
+R_s = 3.0
+[apf]
+kind = "apf1"
+r_t = 0.05
+Q = 20000.0
+[gains]
+gamma_phi = 1.0
+gamma_v = 2.0
+gamma_omega = 2.0
+gamma_theta = 2.0
+[[robots]]
+id = 1
+p = [0.0, 0.0]
+theta = 0.3
+[[robots]]
+id = 2
+p = [1.5, 0.0]
+theta = -0.2
+[[robots]]
+id = 3
+p = [0.0, 1.5]
+theta = 1.0
+[[robots]]
+id = 4
+p = [60.0, 60.0]
+theta = 2.0
+"#;
+
+#[test]
+fn an_agent_receives_only_neighbours_within_sensing_range() {
+    let run = unique_run("far");
+    let dir = TempDir::new("far");
+    let scen = dir.path().join("far.toml");
+    std::fs::write(&scen, FOUR_ROBOTS).unwrap();
+    let out = dir.path().join("out");
+    let mut procs = Procs::default();
+    let mut w = world_cmd(&scen, "lockstep", &run, &out);
+    w.arg("--allow-disconnected");
+    procs.spawn("world", &mut w);
+    for id in 1..=4u32 {
+        let mut a = agent_cmd(&run, id);
+        a.arg("--trace")
+            .arg(dir.path().join(format!("trace-{id}.csv")));
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("world ends");
+    assert!(st.success());
+    assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
+    // robot 4's positions, from the world's own log
+    let mut far = Vec::new();
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    for r in rd.records() {
+        let r = r.unwrap();
+        if &r[1] == "4" {
+            far.push((r[2].to_string(), r[3].to_string()));
+        }
+    }
+    assert_eq!(far.len(), 101);
+    for id in 1..=3 {
+        let text = std::fs::read_to_string(dir.path().join(format!("trace-{id}.csv"))).unwrap();
+        let mut seen = 0;
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            assert!(!f[1].is_empty(), "robot {id} saw nobody at step {}", f[0]);
+            let x: f64 = f[1].parse().unwrap();
+            let y: f64 = f[2].parse().unwrap();
+            assert!(
+                x.abs() < 10.0 && y.abs() < 10.0,
+                "robot {id} received a far body ({x}, {y})"
+            );
+            assert!(!far.contains(&(f[1].to_string(), f[2].to_string())));
+            seen += 1;
+        }
+        // 101 steps, two neighbours each
+        assert_eq!(seen, 202, "robot {id}");
+    }
+    let lonely = std::fs::read_to_string(dir.path().join("trace-4.csv")).unwrap();
+    assert_eq!(lonely.lines().count(), 1 + 101);
+    assert!(
+        lonely.lines().skip(1).all(|l| l.ends_with(",,,,,")),
+        "robot 4 saw someone"
+    );
+    assert_left_nothing(&run);
+}
+
+#[test]
+fn two_hundred_agents_in_lockstep() {
+    let run = unique_run("n200");
+    let dir = TempDir::new("n200");
+    let scen = dir.path().join("n200.toml");
+    let st = std::process::Command::new(&bins().world)
+        .args([
+            "generate",
+            "--n",
+            "200",
+            "--seed",
+            "5",
+            "--duration",
+            "2",
+            "--out",
+        ])
+        .arg(&scen)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = dir.path().join("out");
+    let mut procs = Procs::default();
+    // agents first: start-up order must not matter
+    for id in 1..=200u32 {
+        procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
+    }
+    procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
+    let st = procs
+        .wait("world", Duration::from_secs(600))
+        .expect("the world finishes");
+    assert!(st.success(), "world exit {st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(60));
+    assert!(stuck.is_empty(), "still running: {} processes", stuck.len());
+    let s = summary(&out);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["steps_logged"], 201);
+    assert_eq!(s["robots"], 200);
+    assert_eq!(s["processes"]["agents"], 200);
+    let rows = std::fs::read_to_string(out.join("trajectory.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 1 + 200 * 201);
+    assert_left_nothing(&run);
+}
+
+#[test]
+fn the_world_names_the_agents_that_never_came() {
+    let run = unique_run("missing");
+    let dir = TempDir::new("missing");
+    let out = dir.path().join("out");
+    let scen = scenario("thesis-ch5.toml");
+    let mut procs = Procs::default();
+    let mut w = world_cmd(&scen, "lockstep", &run, &out);
+    w.args(["--startup-timeout", "2"])
+        .stderr(std::process::Stdio::piped());
+    procs.spawn("world", &mut w);
+    for id in 1..=8u32 {
+        procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(30))
+        .expect("the world gives up");
+    assert!(!st.success());
+    let mut err = String::new();
+    use std::io::Read;
+    procs
+        .get("world")
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(err.contains("robots 9, 10"), "{err}");
+    // the agents notice that the world is gone and exit by themselves
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "{stuck:?}");
+    assert_left_nothing(&run);
+}
+
+fn long_ch5(dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 600.0");
+    let p = dir.join("long-ch5.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn sigint_to_the_world_ends_the_run_cleanly_and_keeps_every_step() {
+    let run = unique_run("sigint");
+    let dir = TempDir::new("sigint");
+    let out = dir.path().join("out");
+    let scen = long_ch5(dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "lockstep", &run, &out);
+    // let it run a while
+    assert!(wait_until(Duration::from_secs(60), || {
+        std::fs::metadata(out.join("trajectory.csv"))
+            .map(|m| m.len() > 200_000)
+            .unwrap_or(false)
+    }));
+    procs.kill("world", libc::SIGINT);
+    let st = procs
+        .wait("world", Duration::from_secs(20))
+        .expect("the world stops");
+    assert!(st.success(), "exit {st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "agents still running: {stuck:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], false);
+    let steps = s["steps_logged"].as_u64().unwrap();
+    assert!(steps > 10 && steps < 60001);
+    // every logged step is whole: 10 rows each, the last one t = (steps-1)·h
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len() as u64, 10 * steps);
+    let last_t: f64 = rows.last().unwrap()[0].parse().unwrap();
+    assert!((last_t - (steps - 1) as f64 * 0.01).abs() < 1e-9);
+    let metrics = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count() as u64, 1 + steps);
+    assert_left_nothing(&run);
+}
+
+#[test]
+fn a_second_agent_with_a_live_id_is_refused() {
+    let run = unique_run("dup");
+    let dir = TempDir::new("dup");
+    let out = dir.path().join("out");
+    let scen = long_ch5(dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "lockstep", &run, &out);
+    assert!(wait_until(Duration::from_secs(60), || out
+        .join("trajectory.csv")
+        .exists()
+        && std::fs::metadata(out.join("trajectory.csv"))
+            .map(|m| m.len() > 10_000)
+            .unwrap_or(false)));
+    let mut dup = agent_cmd(&run, 3);
+    dup.stderr(std::process::Stdio::piped());
+    procs.spawn("dup", &mut dup);
+    let st = procs
+        .wait("dup", Duration::from_secs(20))
+        .expect("the duplicate gives up");
+    assert_eq!(st.code(), Some(2));
+    let mut err = String::new();
+    use std::io::Read;
+    procs
+        .get("dup")
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(err.contains("already has a live agent"), "{err}");
+    // an id the run does not have is refused too
+    let mut stranger = agent_cmd(&run, 77);
+    stranger.stderr(std::process::Stdio::piped());
+    procs.spawn("stranger", &mut stranger);
+    let st = procs
+        .wait("stranger", Duration::from_secs(20))
+        .expect("refused");
+    assert_eq!(st.code(), Some(2));
+    let mut err = String::new();
+    procs
+        .get("stranger")
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(err.contains("not part of run"), "{err}");
+    procs.kill("world", libc::SIGINT);
+    assert!(procs
+        .wait("world", Duration::from_secs(20))
+        .is_some_and(|s| s.success()));
+    assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
+    // the refused agents did not disturb the run
+    let s = summary(&out);
+    assert_eq!(s["processes"]["deadline_misses"], 0);
+    assert!(
+        s["events"].as_object().unwrap().is_empty(),
+        "{}",
+        s["events"]
+    );
+    assert_left_nothing(&run);
+}
+
+#[test]
+fn an_agent_of_another_build_is_refused() {
+    // a world record of another message version
+    let run = unique_run("version");
+    let r = flock::ipc::RunName::new(&run).unwrap();
+    let dir = flock::ipc::registry::run_dir(&r);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rec = flock::ipc::registry::WorldRecord::new(&r, vec![1], false, "lockstep", "x");
+    rec.message_version += 100;
+    std::fs::write(dir.join("world.json"), serde_json::to_string(&rec).unwrap()).unwrap();
+    let o = agent_cmd(&run, 1).output().unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("message version") && err.contains("rebuild"),
+        "{err}"
+    );
+}
+
+mod layout {
+    use iceoryx2::prelude::*;
+
+    /// The same type name as the real header, another size: what a binary
+    /// built from another layout would have made.
+    #[derive(Debug, Default, Clone, Copy, ZeroCopySend)]
+    #[type_name("flock::NeighbourhoodHeader::v1")]
+    #[repr(C)]
+    pub struct OtherHeader {
+        pub step: u64,
+        pub extra: [f64; 3],
+    }
+}
+
+#[test]
+fn a_service_of_another_layout_is_refused_not_misread() {
+    use iceoryx2::prelude::*;
+    let run = unique_run("layout");
+    let r = flock::ipc::RunName::new(&run).unwrap();
+    let node = flock::ipc::node(&r, "impostor").unwrap();
+    let name = ServiceName::new(&r.service("nbhd/1")).unwrap();
+    let svc = node
+        .service_builder(&name)
+        .publish_subscribe::<[flock::Body]>()
+        .user_header::<layout::OtherHeader>()
+        .create()
+        .unwrap();
+    let o = agent_cmd(&run, 1)
+        .args(["--wait-world", "5"])
+        .output()
+        .unwrap();
+    drop(svc);
+    drop(node);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("another message layout"), "{err}");
+    assert_clean(&run);
+}

@@ -64,7 +64,6 @@ stop_children() {
     for p in "${CHILD_PIDS[@]}"; do kill -TERM "$p" 2>/dev/null; done
     sleep 0.3
     for p in "${CHILD_PIDS[@]}"; do kill -KILL "$p" 2>/dev/null; done
-    wait 2>/dev/null
     "$BIN/world" clean --run "$RUN" >/dev/null 2>&1
 }
 on_signal() {
@@ -92,11 +91,11 @@ LOGS="$OUT/logs"
 mkdir -p "$LOGS"
 if [ "$HAS_LEADER" = yes ]; then
     "$BIN/leader" --run "$RUN" --scenario "$SCEN" >"$LOGS/leader.log" 2>&1 &
-    CHILD_PIDS+=($!)
+    CHILD_PIDS+=($!); disown $!
 fi
 for id in $IDS; do
     "$BIN/agent" --run "$RUN" --id "$id" >"$LOGS/agent-$id.log" 2>&1 &
-    CHILD_PIDS+=($!)
+    CHILD_PIDS+=($!); disown $!
 done
 
 # wait for the world (a trapped signal interrupts `wait`: wait again)

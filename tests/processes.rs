@@ -381,8 +381,12 @@ fn a_service_of_another_layout_is_refused_not_misread() {
     use iceoryx2::prelude::*;
     let run = unique_run("layout");
     let r = flock::ipc::RunName::new(&run).unwrap();
+    // this test process plays a world of the current build …
+    let rec = flock::ipc::registry::WorldRecord::new(&r, vec![1], false, "lockstep", "x");
+    flock::ipc::registry::claim(&rec).unwrap();
+    // … whose neighbourhood service has another layout
     let node = flock::ipc::node(&r, "impostor").unwrap();
-    let name = ServiceName::new(&r.service("nbhd/1")).unwrap();
+    let name = ServiceName::new(&r.world_service(std::process::id(), "nbhd/1")).unwrap();
     let svc = node
         .service_builder(&name)
         .publish_subscribe::<[flock::Body]>()
@@ -395,6 +399,7 @@ fn a_service_of_another_layout_is_refused_not_misread() {
         .unwrap();
     drop(svc);
     drop(node);
+    flock::ipc::registry::release(&r);
     assert_eq!(
         o.status.code(),
         Some(2),
@@ -403,5 +408,130 @@ fn a_service_of_another_layout_is_refused_not_misread() {
     );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("another message layout"), "{err}");
+    assert_clean(&run);
+}
+
+#[test]
+fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
+    for policy in ["coast", "remove"] {
+        let run = unique_run(policy);
+        let dir = TempDir::new(policy);
+        let out = dir.path().join("out");
+        let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
+            .unwrap()
+            .replace("duration = 20.0", "duration = 120.0");
+        let scen = dir.path().join("ch5.toml");
+        std::fs::write(&scen, text).unwrap();
+        let mut procs = Procs::default();
+        let mut w = world_cmd(&scen, "lockstep", &run, &out);
+        w.args(["--lost", policy]);
+        procs.spawn("world", &mut w);
+        for id in 1..=10u32 {
+            procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
+        }
+        assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
+            out.join("trajectory.csv")
+        )
+        .map(|m| m.len() > 100_000)
+        .unwrap_or(false)));
+        procs.kill("agent-7", libc::SIGKILL);
+        let st = procs
+            .wait("world", Duration::from_secs(300))
+            .expect("the world does not hang");
+        assert!(st.success(), "{policy}: {st:?}");
+        let s = summary(&out);
+        assert_eq!(s["completed"], true, "{policy}: {}", s["diverged"]);
+        assert_eq!(s["events"]["agent_lost"], 1, "{policy}");
+        let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+        let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+        let r7: Vec<&csv::StringRecord> = rows.iter().filter(|r| &r[1] == "7").collect();
+        let last = rows.last().unwrap();
+        match policy {
+            // zero torque from the loss on
+            "coast" => {
+                assert_eq!(r7.len(), 12001);
+                let tail = &r7[r7.len() - 100..];
+                assert!(
+                    tail.iter().all(|r| &r[7] == "0.0" && &r[8] == "0.0"),
+                    "{:?}",
+                    tail[0]
+                );
+            }
+            // robot 7 leaves the world and the log
+            _ => {
+                assert!(r7.len() < 12001);
+                assert_ne!(&last[1], "7");
+                assert_eq!(rows.iter().filter(|r| r[0] == last[0]).count(), 9);
+            }
+        }
+        assert!(procs.wait_all(Duration::from_secs(20)).len() <= 1);
+        assert_clean(&run);
+    }
+}
+
+#[test]
+fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
+    let run = unique_run("wdie");
+    let dir = TempDir::new("wdie");
+    let scen = long_ch5(dir.path());
+    let out = dir.path().join("out");
+    let mut procs = Procs::default();
+    procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
+    for id in 1..=9u32 {
+        procs.spawn(
+            &format!("agent-{id}"),
+            &mut agent_cmd(&run, id).stderr(std::process::Stdio::piped()),
+        );
+    }
+    let mut waiting = agent_cmd(&run, 10);
+    waiting.arg("--wait");
+    procs.spawn("agent-10", &mut waiting);
+    assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
+        out.join("trajectory.csv")
+    )
+    .map(|m| m.len() > 50_000)
+    .unwrap_or(false)));
+    procs.kill("world", libc::SIGKILL);
+    for id in 1..=9u32 {
+        let st = procs
+            .wait(&format!("agent-{id}"), Duration::from_secs(10))
+            .expect("the agent notices");
+        assert_eq!(st.code(), Some(3), "agent {id}");
+    }
+    let mut err = String::new();
+    use std::io::Read;
+    procs
+        .get("agent-1")
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert!(err.contains("is gone"), "{err}");
+    // agent 10 waits for a new world of the same run
+    assert!(procs.get("agent-10").try_wait().unwrap().is_none());
+    let out2 = dir.path().join("out2");
+    let short = dir.path().join("short.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(scenario("thesis-ch5.toml"))
+            .unwrap()
+            .replace("duration = 20.0", "duration = 1.0"),
+    )
+    .unwrap();
+    procs.spawn("world2", &mut world_cmd(&short, "lockstep", &run, &out2));
+    for id in 1..=9u32 {
+        procs.spawn(&format!("agent2-{id}"), &mut agent_cmd(&run, id));
+    }
+    let st = procs
+        .wait("world2", Duration::from_secs(120))
+        .expect("the new world runs");
+    assert!(st.success());
+    assert_eq!(summary(&out2)["completed"], true);
+    let st = procs
+        .wait("agent-10", Duration::from_secs(20))
+        .expect("agent 10 stopped with the new world");
+    assert!(st.success());
+    assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
     assert_clean(&run);
 }

@@ -52,3 +52,256 @@ fn realtime_ch7_runs_in_real_time_and_reports_its_misses() {
     }
     assert_left_nothing(&run);
 }
+
+fn events(out: &std::path::Path) -> Vec<(u64, String, String)> {
+    let mut rd = csv::Reader::from_path(out.join("events.csv")).expect("events.csv");
+    rd.records()
+        .map(|r| {
+            let r = r.unwrap();
+            (r[0].parse().unwrap(), r[2].to_string(), r[3].to_string())
+        })
+        .collect()
+}
+
+fn thirty_second(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
+    let text = std::fs::read_to_string(scenario(name))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 30.0");
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Waits until the run's trajectory has reached simulated time `t`.
+fn wait_sim_time(out: &std::path::Path, t: f64) {
+    let bytes_per_step = 10.0 * 120.0;
+    assert!(wait_until(Duration::from_secs(60), || {
+        std::fs::metadata(out.join("trajectory.csv"))
+            .map(|m| m.len() as f64 > t / 0.01 * bytes_per_step)
+            .unwrap_or(false)
+    }));
+}
+
+#[test]
+fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = unique_run("kill6");
+    let dir = TempDir::new("kill6");
+    let out = dir.path().join("out");
+    let scen = thirty_second("thesis-ch6.toml", dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "realtime", &run, &out);
+    // kill robot 4's agent at ~4 s, restart it 0.3 s later
+    wait_sim_time(&out, 4.0);
+    procs.kill("agent-4", libc::SIGKILL);
+    std::thread::sleep(Duration::from_millis(300));
+    procs.spawn("agent-4-again", &mut agent_cmd(&run, 4));
+    // kill the leader at ~7 s, restart it 0.3 s later
+    wait_sim_time(&out, 7.0);
+    procs.kill("leader", libc::SIGKILL);
+    std::thread::sleep(Duration::from_millis(300));
+    procs.spawn("leader-again", &mut leader_cmd(&run, &scen));
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    assert!(
+        procs.wait_all(Duration::from_secs(20)).len() <= 2,
+        "only the two killed ones may be reaped here"
+    );
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    let ev = events(&out);
+    let lost = ev
+        .iter()
+        .find(|e| e.1 == "agent_lost")
+        .expect("the loss is logged");
+    assert_eq!(lost.2, "4");
+    let rejoined = ev
+        .iter()
+        .find(|e| e.1 == "agent_rejoined")
+        .expect("the agent rejoined");
+    assert_eq!(rejoined.2, "4");
+    assert!(
+        rejoined.0 > lost.0 && rejoined.0 - lost.0 < 150,
+        "{lost:?} {rejoined:?}"
+    );
+    // no other agent was lost
+    assert_eq!(ev.iter().filter(|e| e.1 == "agent_lost").count(), 1);
+    // detected within 3 periods of the kill: the robot's last fresh torque is
+    // at most 3 steps before the loss (the misses in between are logged)
+    let misses_before: Vec<u64> = ev
+        .iter()
+        .filter(|e| e.1 == "deadline_miss" && e.2 == "4" && e.0 <= lost.0)
+        .map(|e| e.0)
+        .collect();
+    assert!(
+        misses_before.iter().all(|&k| lost.0 - k <= 3),
+        "{misses_before:?} before {lost:?}"
+    );
+    // the world kept its period around the loss: no more than 3 late starts in a row
+    let mut rd = csv::Reader::from_path(out.join("steps.csv")).unwrap();
+    let mut streak = 0;
+    for r in rd.records() {
+        let r = r.unwrap();
+        let k: u64 = r[0].parse().unwrap();
+        if k + 5 < lost.0 || k > lost.0 + 50 {
+            continue;
+        }
+        let late: f64 = r[1].parse().unwrap();
+        streak = if late > 10_000.0 { streak + 1 } else { 0 };
+        assert!(
+            streak <= 3,
+            "the world missed {streak} periods in a row at step {k}"
+        );
+    }
+    // while lost the robot was braked: its speed fell
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let speeds: Vec<(u64, f64)> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| &r[1] == "4")
+        .map(|r| {
+            (
+                (r[0].parse::<f64>().unwrap() / 0.01).round() as u64,
+                r[5].parse::<f64>().unwrap(),
+            )
+        })
+        .collect();
+    let v_at = |k: u64| speeds.iter().find(|s| s.0 == k).unwrap().1;
+    assert!(
+        v_at(rejoined.0).abs() < v_at(lost.0).abs(),
+        "braking did not slow robot 4"
+    );
+    // the leader: lost, extrapolated, back
+    let ll = ev
+        .iter()
+        .find(|e| e.1 == "leader_lost")
+        .expect("leader loss logged");
+    let lr = ev
+        .iter()
+        .find(|e| e.1 == "leader_rejoined")
+        .expect("leader back");
+    assert!(lr.0 > ll.0);
+    assert!(s["processes"]["leader_misses"].as_u64().unwrap() >= lr.0 - ll.0 - 3);
+    // the leader's path has no jump: extrapolation is exact for constant v_p,0
+    let mut rd = csv::Reader::from_path(out.join("leader.csv")).unwrap();
+    let pts: Vec<(f64, f64)> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .map(|r| (r[1].parse().unwrap(), r[2].parse().unwrap()))
+        .collect();
+    assert_eq!(pts.len(), 3001);
+    for w in pts.windows(2) {
+        let d = ((w[1].0 - w[0].0).powi(2) + (w[1].1 - w[0].1).powi(2)).sqrt();
+        assert!((d - 0.03).abs() < 1e-3, "leader step of {d} m");
+    }
+    // and the flock re-formed
+    assert!(s["consensus_time"].is_number(), "{}", s["final_consensus"]);
+    assert!(
+        s["leader_consensus_time"].is_number(),
+        "{}",
+        s["final_leader_consensus"]
+    );
+    assert!(s["consensus_time"].as_f64().unwrap() < 30.0);
+    assert_clean(&run);
+}
+
+#[test]
+fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = unique_run("chaos");
+    let dir = TempDir::new("chaos");
+    let scen = dir.path().join("lattice20.toml");
+    let st = std::process::Command::new(&bins().world)
+        .args([
+            "generate",
+            "--n",
+            "20",
+            "--seed",
+            "11",
+            "--duration",
+            "30",
+            "--out",
+        ])
+        .arg(&scen)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = dir.path().join("out");
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "realtime", &run, &out);
+    wait_sim_time(&out, 0.5);
+    let profile = if bins().world.to_string_lossy().contains("/release/") {
+        "release"
+    } else {
+        "debug"
+    };
+    let chaos = std::process::Command::new(workspace().join("scripts/chaos.sh"))
+        .args([
+            "--run",
+            &run,
+            "--rate",
+            "0.75",
+            "--duration",
+            "26.7",
+            "--restart-after",
+            "0.3",
+            "--seed",
+            "7",
+        ])
+        .env("FLOCK_PROFILE", profile)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&chaos.stdout);
+    assert!(
+        chaos.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&chaos.stderr)
+    );
+    let kills = said
+        .lines()
+        .filter(|l| l.contains(" killed agent "))
+        .count();
+    let restarts = said
+        .lines()
+        .filter(|l| l.contains(" restarted agent "))
+        .count();
+    assert!(kills >= 20, "{said}");
+    assert_eq!(kills, restarts, "{said}");
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert!(
+        s["events"]["agent_lost"].as_u64().unwrap() >= 20,
+        "{}",
+        s["events"]
+    );
+    // every simulated step is in the trajectory exactly once, for every robot
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let mut count = std::collections::BTreeMap::<(u64, u32), u32>::new();
+    for r in rd.records() {
+        let r = r.unwrap();
+        let k = (r[0].parse::<f64>().unwrap() / 0.01).round() as u64;
+        *count.entry((k, r[1].parse().unwrap())).or_default() += 1;
+    }
+    assert_eq!(count.len(), 3001 * 20);
+    assert!(count.values().all(|&c| c == 1));
+    // afterwards: no process of the run, no shared memory
+    procs.wait_all(Duration::from_secs(20));
+    assert!(
+        wait_until(Duration::from_secs(20), || std::process::Command::new(
+            "pgrep"
+        )
+        .args(["-f", &format!("--run {run} ")])
+        .output()
+        .map(|o| o.stdout.is_empty())
+        .unwrap_or(false)),
+        "processes of the run are still alive"
+    );
+    assert_clean(&run);
+}

@@ -39,24 +39,6 @@ pub enum Exit {
 /// How long without a message before the agent checks that its world lives.
 const IDLE_CHECK: Duration = Duration::from_millis(500);
 
-/// Refuses ids the running world does not know, and builds of another layout.
-fn check_registry(opts: &Options) -> Result<(), IpcError> {
-    if let Some(rec) = registry::read(&opts.run)? {
-        if rec.is_alive() {
-            rec.compatibility()?;
-            if !rec.robots.contains(&opts.id) {
-                return Err(IpcError::Refused(format!(
-                    "robot {} is not part of run `{}` (its robots: {})",
-                    opts.id,
-                    opts.run,
-                    id_list(&rec.robots)
-                )));
-            }
-        }
-    }
-    Ok(())
-}
-
 fn id_list(ids: &[u32]) -> String {
     match (ids.first(), ids.last()) {
         (Some(a), Some(b)) if (*b - *a) as usize + 1 == ids.len() => format!("{a}…{b}"),
@@ -68,17 +50,29 @@ fn id_list(ids: &[u32]) -> String {
     }
 }
 
-fn world_alive(run: &RunName) -> bool {
-    matches!(registry::read(run), Ok(Some(rec)) if rec.is_alive())
-}
-
 /// Runs the agent until the world stops it, disappears, or a signal comes.
 pub fn run(opts: &Options) -> Result<Exit, IpcError> {
     signal::install();
     loop {
-        check_registry(opts)?;
-        let ports = AgentPorts::open(&opts.run, opts.id, opts.wait_world, &signal::requested)?;
-        let exit = serve(&ports, opts)?;
+        // the world's registry entry comes first: it names the world (its
+        // services carry its pid) and says whether this build can talk to it
+        let world = registry::wait_for_world(&opts.run, opts.wait_world, &signal::requested)?;
+        if !world.robots.contains(&opts.id) {
+            return Err(IpcError::Refused(format!(
+                "robot {} is not part of run `{}` (its robots: {})",
+                opts.id,
+                opts.run,
+                id_list(&world.robots)
+            )));
+        }
+        let ports = AgentPorts::open(
+            &opts.run,
+            world.pid,
+            opts.id,
+            opts.wait_world,
+            &signal::requested,
+        )?;
+        let exit = serve(&ports, opts, world.pid)?;
         drop(ports);
         if exit == Exit::WorldGone && opts.wait_again && !signal::requested() {
             eprintln!(
@@ -91,7 +85,7 @@ pub fn run(opts: &Options) -> Result<Exit, IpcError> {
     }
 }
 
-fn serve(ports: &AgentPorts, opts: &Options) -> Result<Exit, IpcError> {
+fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, IpcError> {
     use std::io::Write;
     let mut trace = match &opts.trace {
         Some(p) => {
@@ -130,7 +124,7 @@ fn serve(ports: &AgentPorts, opts: &Options) -> Result<Exit, IpcError> {
         let Some(sample) = newest else {
             if last_message.elapsed() > IDLE_CHECK {
                 last_message = Instant::now();
-                if !world_alive(&opts.run) {
+                if registry::live_world_pid(&opts.run) != Some(world_pid) {
                     return Ok(Exit::WorldGone);
                 }
             }

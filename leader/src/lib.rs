@@ -29,19 +29,15 @@ pub enum Exit {
 pub fn run(opts: &Options) -> Result<Exit, IpcError> {
     signal::install();
     loop {
-        if let Some(rec) = registry::read(&opts.run)? {
-            if rec.is_alive() {
-                rec.compatibility()?;
-                if !rec.leader {
-                    return Err(IpcError::Refused(format!(
-                        "run `{}` has no leader (its scenario's algorithm is flocking)",
-                        opts.run
-                    )));
-                }
-            }
+        let world = registry::wait_for_world(&opts.run, opts.wait_world, &signal::requested)?;
+        if !world.leader {
+            return Err(IpcError::Refused(format!(
+                "run `{}` has no leader (its scenario's algorithm is flocking)",
+                opts.run
+            )));
         }
-        let ports = LeaderPorts::open(&opts.run, opts.wait_world, &signal::requested)?;
-        let exit = serve(&ports, opts)?;
+        let ports = LeaderPorts::open(&opts.run, world.pid, opts.wait_world, &signal::requested)?;
+        let exit = serve(&ports, opts, world.pid)?;
         drop(ports);
         if exit == Exit::WorldGone && opts.wait_again && !signal::requested() {
             eprintln!(
@@ -54,7 +50,7 @@ pub fn run(opts: &Options) -> Result<Exit, IpcError> {
     }
 }
 
-fn serve(ports: &LeaderPorts, opts: &Options) -> Result<Exit, IpcError> {
+fn serve(ports: &LeaderPorts, opts: &Options, world_pid: u32) -> Result<Exit, IpcError> {
     let mut last_message = Instant::now();
     loop {
         if signal::requested() {
@@ -75,7 +71,7 @@ fn serve(ports: &LeaderPorts, opts: &Options) -> Result<Exit, IpcError> {
         let Some(req) = newest else {
             if last_message.elapsed() > Duration::from_millis(500) {
                 last_message = Instant::now();
-                if !matches!(registry::read(&opts.run), Ok(Some(r)) if r.is_alive()) {
+                if registry::live_world_pid(&opts.run) != Some(world_pid) {
                     return Ok(Exit::WorldGone);
                 }
             }
@@ -89,7 +85,7 @@ fn serve(ports: &LeaderPorts, opts: &Options) -> Result<Exit, IpcError> {
         let msg = LeaderMsg {
             step: req.step,
             sender: LEADER_ID,
-            _pad: 0,
+            pid: std::process::id(),
             state,
             t_publish_ns: monotonic_ns(),
         };

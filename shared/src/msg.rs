@@ -232,7 +232,8 @@ pub struct LeaderMsg {
     pub step: u64,
     /// [`LEADER_ID`].
     pub sender: u32,
-    pub _pad: u32,
+    /// The leader's process id.
+    pub pid: u32,
     pub state: Body,
     pub t_publish_ns: u64,
 }

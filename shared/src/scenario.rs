@@ -49,6 +49,47 @@ pub struct ScenarioFile {
     pub robots: Vec<RobotInit>,
     #[serde(default)]
     pub lattice: Option<Lattice>,
+    #[serde(default)]
+    pub processes: ProcessesCfg,
+}
+
+/// What happens to a robot whose controller (agent process) is gone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LostPolicy {
+    /// The world applies a torque that brings the robot to rest (a motor
+    /// controller's watchdog); it stays a body the others sense.
+    #[default]
+    Brake,
+    /// Zero torque: it drifts on.
+    Coast,
+    /// The robot leaves the world (and the metrics from then on).
+    Remove,
+}
+
+/// Multi-process runs.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessesCfg {
+    /// Policy for a robot whose agent is gone (the command line may override it).
+    #[serde(default)]
+    pub lost: LostPolicy,
+    /// Time constant of the brake \[s\].
+    #[serde(default = "half")]
+    pub brake_time: f64,
+}
+
+fn half() -> f64 {
+    0.5
+}
+
+impl Default for ProcessesCfg {
+    fn default() -> Self {
+        Self {
+            lost: LostPolicy::Brake,
+            brake_time: 0.5,
+        }
+    }
 }
 
 fn default_step() -> f64 {
@@ -366,6 +407,7 @@ impl Scenario {
                 return bad(k, format!("must be ≥ 0 and finite, got {v}"));
             }
         }
+        positive!("processes.brake_time", file.processes.brake_time);
         positive!("guard.max_speed", file.guard.max_speed);
         positive!("guard.max_yaw_rate", file.guard.max_yaw_rate);
 

@@ -53,6 +53,32 @@ enum Cmd {
         #[arg(long)]
         has_leader: bool,
     },
+    /// List the runs whose world is alive, or print facts of one (for scripts).
+    Runs {
+        /// One run only.
+        #[arg(long)]
+        run: Option<String>,
+        /// Print its robot ids.
+        #[arg(long, requires = "run")]
+        ids: bool,
+        /// Print its scenario file.
+        #[arg(long, requires = "run")]
+        scenario: bool,
+        /// Print whether it has a leader (yes/no).
+        #[arg(long, requires = "run")]
+        has_leader: bool,
+    },
+    /// Draw the figures of a run (SVG and PNG) into <dir>/figures/.
+    Plot {
+        /// The run's output folder.
+        dir: PathBuf,
+        /// The run's scenario file (default: <dir>/scenario.toml if it exists).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Snapshot times [s], comma-separated; `end` is the last logged step.
+        #[arg(long, value_delimiter = ',', default_value = "0,1,5,end")]
+        times: Vec<world::plot::SnapshotTime>,
+    },
     /// Remove what dead processes of a run left in shared memory.
     Clean {
         /// The run name.
@@ -105,13 +131,26 @@ struct RunArgs {
     /// Seconds to wait for every agent and the leader to appear.
     #[arg(long, default_value_t = 60.0)]
     startup_timeout: f64,
-    /// What happens to a robot whose agent is gone.
-    #[arg(long, value_enum, default_value_t = LostPolicy::Brake)]
-    lost: LostPolicy,
+    /// Draw the figures into <out>/figures/ at the end.
+    #[arg(long)]
+    plot: bool,
+    /// What happens to a robot whose agent is gone: brake (rest), coast
+    /// (zero torque) or remove; default: the scenario's `processes.lost`.
+    #[arg(long, value_parser = parse_lost)]
+    lost: Option<LostPolicy>,
     /// Realtime: milliseconds kept free at the end of each period for the
     /// world's own work (torques must arrive before period − margin).
     #[arg(long, default_value_t = 1.0)]
     margin_ms: f64,
+}
+
+fn parse_lost(s: &str) -> Result<LostPolicy, String> {
+    match s {
+        "brake" => Ok(LostPolicy::Brake),
+        "coast" => Ok(LostPolicy::Coast),
+        "remove" => Ok(LostPolicy::Remove),
+        _ => Err(format!("`{s}` is not a policy: brake, coast or remove")),
+    }
 }
 
 fn main() {
@@ -171,6 +210,77 @@ fn real_main(cli: Cli) -> Result<i32> {
                 println!("name: {}\nrun name: {run}\nalgorithm: {}\nrobots: {}\nids: {id_list}\nleader: {leader}\nobstacles: {}\nsteps: {} of {} s", sc.name, sc.algorithm.number(), sc.n(), sc.obstacles.len(), sc.steps, sc.step);
             }
             Ok(0)
+        }
+        Cmd::Runs {
+            run,
+            ids,
+            scenario,
+            has_leader,
+        } => {
+            let runs = flock::ipc::registry::live_runs();
+            match run {
+                None => {
+                    for r in &runs {
+                        println!(
+                            "{} pid {} {} {} robots{}",
+                            r.run,
+                            r.pid,
+                            r.mode,
+                            r.robots.len(),
+                            if r.leader { " + leader" } else { "" }
+                        );
+                    }
+                    Ok(if runs.is_empty() { 1 } else { 0 })
+                }
+                Some(name) => {
+                    let Some(r) = runs.iter().find(|r| r.run == name) else {
+                        eprintln!("no live world of run `{name}`");
+                        return Ok(1);
+                    };
+                    if ids {
+                        println!(
+                            "{}",
+                            r.robots
+                                .iter()
+                                .map(|i| i.to_string())
+                                .collect::<Vec<_>>()
+                                .join(" ")
+                        );
+                    } else if scenario {
+                        println!("{}", r.scenario_path);
+                    } else if has_leader {
+                        println!("{}", if r.leader { "yes" } else { "no" });
+                    } else {
+                        println!("{}", serde_json::to_string_pretty(r)?);
+                    }
+                    Ok(0)
+                }
+            }
+        }
+        Cmd::Plot {
+            dir,
+            scenario,
+            times,
+        } => {
+            let opts = world::plot::PlotOptions {
+                scenario,
+                times,
+                ..Default::default()
+            };
+            match world::plot::plot_run(&dir, &opts) {
+                Ok(files) => {
+                    println!(
+                        "wrote {} figures into {}",
+                        files.len(),
+                        dir.join("figures").display()
+                    );
+                    Ok(0)
+                }
+                Err(e) => {
+                    eprintln!("error: {e}");
+                    Ok(2)
+                }
+            }
         }
         Cmd::Clean { run } => {
             let run = RunName::new(&run)?;
@@ -236,8 +346,13 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
                 timing,
                 startup_timeout: Duration::from_secs_f64(a.startup_timeout),
                 stall_check: Duration::from_millis(50),
-                lost: a.lost,
-                brake_time: 0.5,
+                lost: a.lost.unwrap_or(world.scenario.file.processes.lost),
+                brake_time: world.scenario.file.processes.brake_time,
+                steps_csv: Some(a.out.join("steps.csv")),
+                scenario_path: std::fs::canonicalize(&a.scenario)
+                    .unwrap_or_else(|_| a.scenario.clone())
+                    .to_string_lossy()
+                    .into_owned(),
             };
             out.open_events()?;
             if !a.quiet {

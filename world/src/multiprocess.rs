@@ -48,19 +48,7 @@ impl Timing {
     }
 }
 
-/// What happens to a robot whose controller is gone.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LostPolicy {
-    /// The world applies a torque that brings the robot to rest (a motor
-    /// controller's watchdog); it stays a body the others sense.
-    #[default]
-    Brake,
-    /// Zero torque: it drifts on.
-    Coast,
-    /// The robot leaves the world (and the metrics).
-    Remove,
-}
+pub use flock::scenario::LostPolicy;
 
 /// Options of a multi-process run.
 #[derive(Debug, Clone)]
@@ -75,6 +63,25 @@ pub struct Options {
     pub lost: LostPolicy,
     /// Time constant of the brake \[s\].
     pub brake_time: f64,
+    /// The scenario file (recorded in the run registry for scripts).
+    pub scenario_path: String,
+    /// Where to write `steps.csv` (the per-step timing), if anywhere.
+    pub steps_csv: Option<std::path::PathBuf>,
+}
+
+/// One row of `steps.csv`.
+#[derive(Debug, serde::Serialize)]
+struct StepRow {
+    step: u64,
+    /// Realtime: how late the step began against its absolute time \[µs\].
+    start_late_us: Option<f64>,
+    /// From publishing the neighbourhoods to the last torque (or the
+    /// deadline) \[µs\].
+    wait_us: f64,
+    answered: usize,
+    missed: usize,
+    /// Robots without a live agent.
+    lost: usize,
 }
 
 struct Agent {
@@ -112,6 +119,11 @@ pub struct MultiProcess {
     late_torques: u64,
     startup: Duration,
     steps: u64,
+    leader_pid: Option<u32>,
+    late_streak: u64,
+    max_late_streak: u64,
+    start_late_ns: Option<u64>,
+    steps_csv: Option<crate::output::CsvOut>,
     _registry: RegistryGuard,
 }
 
@@ -154,12 +166,13 @@ impl MultiProcess {
             Ok(_) => {}
             Err(e) => eprintln!("warning: cannot raise the open-file limit: {e}"),
         }
-        let rec = WorldRecord::new(
+        let rec = WorldRecord::with_path(
             &opts.run,
             sc.ids.clone(),
             sc.leader.is_some(),
             opts.timing.name(),
             &sc.name,
+            &opts.scenario_path,
         );
         registry::claim(&rec)?;
         let guard = RegistryGuard(opts.run.clone());
@@ -235,6 +248,14 @@ impl MultiProcess {
             late_torques: 0,
             startup: t.elapsed(),
             steps: 0,
+            leader_pid: None,
+            late_streak: 0,
+            max_late_streak: 0,
+            start_late_ns: None,
+            steps_csv: match &opts.steps_csv {
+                Some(p) => Some(crate::output::csv_out(p)?),
+                None => None,
+            },
             opts,
             _registry: guard,
         })
@@ -267,11 +288,16 @@ impl MultiProcess {
 
     fn take_leader(&mut self, k: u64) -> Result<bool> {
         let mut got = None;
+        let mut pid = None;
         self.ports.drain_leader(|m| {
+            pid = Some(m.pid);
             if m.step == k {
                 got = Some(m.state);
             }
         })?;
+        if pid.is_some() {
+            self.leader_pid = pid;
+        }
         if let Some(s) = got {
             self.leader_state = Some((k, s));
             return Ok(true);
@@ -318,7 +344,15 @@ impl MultiProcess {
                 format!("controller gone; robot {policy:?}").to_lowercase(),
             );
         }
-        if self.ports.leader.is_some() && !self.ports.leader_present() && self.leader_alive {
+        let leader_dead = self.leader_pid.is_some_and(|p| !pid_alive(p));
+        if leader_dead && !full && !any_dead_pid {
+            cleanup_dead_nodes(&self.opts.run);
+        }
+        if self.ports.leader.is_some()
+            && self.leader_alive
+            && (leader_dead || !self.ports.leader_present())
+        {
+            self.leader_pid = None;
             self.leader_alive = false;
             self.event(
                 w,
@@ -363,12 +397,27 @@ impl Controllers for MultiProcess {
             self.max_jitter_ns = self.max_jitter_ns.max(jitter);
             if jitter > p {
                 self.late_starts += 1;
+                self.late_streak += 1;
+                self.max_late_streak = self.max_late_streak.max(self.late_streak);
+            } else {
+                self.late_streak = 0;
             }
+            self.start_late_ns = Some(jitter);
             self.step_start_ns = target;
         } else {
             self.step_start_ns = monotonic_ns();
         }
-        // agents that came back take their robot again
+        // agents that came back take their robot again (what looks present
+        // may be a dead predecessor's port that a clean-up missed: clean up
+        // once and look again)
+        let candidates = (0..self.agents.len()).any(|a| {
+            !self.agents[a].alive
+                && w.active[self.agents[a].robot]
+                && self.ports.agents[a].present()
+        });
+        if candidates {
+            cleanup_dead_nodes(&self.opts.run);
+        }
         for a in 0..self.agents.len() {
             let ag = &self.agents[a];
             if !ag.alive && w.active[ag.robot] && self.ports.agents[a].present() {
@@ -406,6 +455,10 @@ impl Controllers for MultiProcess {
                 last_check = Instant::now();
                 self.check_liveness(w, true);
             }
+        }
+        if !matches!(self.leader_state, Some((s, _)) if s == k) && self.leader_alive {
+            // late or gone? a dead pid is cheap to see
+            self.check_liveness(w, false);
         }
         match self.leader_state {
             Some((s, b)) if s == k => Ok(Some(b)),
@@ -560,8 +613,22 @@ impl Controllers for MultiProcess {
                 self.event(w, "deadline_miss", Some(id), String::new());
             }
         }
+        let wait_us = (monotonic_ns() - t_pub) as f64 / 1e3;
         if let Some(full) = check {
             self.check_liveness(w, full);
+        }
+        if let Some(c) = &mut self.steps_csv {
+            let answered = self.agents.iter().filter(|a| a.answered).count();
+            let lost = self.agents.iter().filter(|a| !a.alive).count();
+            c.serialize(StepRow {
+                step: k,
+                start_late_us: self.start_late_ns.map(|n| n as f64 / 1e3),
+                wait_us,
+                answered,
+                missed: self.agents.len() - answered - lost,
+                lost,
+            })?;
+            c.commit(false)?;
         }
         self.steps += 1;
         Ok(())
@@ -572,6 +639,9 @@ impl Controllers for MultiProcess {
     }
 
     fn finish(&mut self, _w: &World) -> Result<()> {
+        if let Some(c) = &mut self.steps_csv {
+            c.commit(true)?;
+        }
         // tell every process the run is over
         for a in 0..self.agents.len() {
             let header = NeighbourhoodHeader {
@@ -614,6 +684,7 @@ impl Controllers for MultiProcess {
                 .collect(),
             late_torques: self.late_torques,
             late_step_starts: self.late_starts,
+            max_late_streak: self.max_late_streak,
             max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,
             leader_misses: self.leader_misses,
             lost_policy: self.opts.lost,

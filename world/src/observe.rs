@@ -95,6 +95,8 @@ pub struct ProcessReport {
     pub late_torques: u64,
     /// Steps that began more than one period after their absolute time.
     pub late_step_starts: u64,
+    /// The longest run of such steps in a row.
+    pub max_late_streak: u64,
     pub max_start_jitter_ms: f64,
     /// Steps for which the leader's state was extrapolated.
     pub leader_misses: u64,

@@ -63,12 +63,19 @@ pub struct CsvOut {
 }
 
 impl CsvOut {
-    fn serialize<S: Serialize>(&mut self, row: S) -> csv::Result<()> {
+    pub fn serialize<S: Serialize>(&mut self, row: S) -> csv::Result<()> {
         self.w.serialize(row)
+    }
+
+    /// Writes the gathered rows out at a step boundary (when there are
+    /// enough, or `force`).
+    pub fn commit(&mut self, force: bool) -> io::Result<()> {
+        commit(self, force)
     }
 }
 
-fn csv_out(path: &Path) -> Result<CsvOut> {
+/// A CSV file written in whole blocks at step boundaries.
+pub fn csv_out(path: &Path) -> Result<CsvOut> {
     let file = BlockFile::create(path)?;
     Ok(CsvOut {
         w: csv::WriterBuilder::new().from_writer(file.clone()),

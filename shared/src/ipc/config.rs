@@ -57,6 +57,13 @@ impl RunName {
         format!("flock/{}/{rest}", self.0)
     }
 
+    /// `flock/<run>/w<pid>/<rest>`: the services of the world process `pid`
+    /// of this run (a world that replaces a dead one never meets the
+    /// remains of its predecessor).
+    pub fn world_service(&self, world_pid: u32, rest: &str) -> String {
+        format!("flock/{}/w{world_pid}/{rest}", self.0)
+    }
+
     /// Node names carry the run too, so that a run's nodes can be found.
     pub fn node_name(&self, who: &str) -> String {
         format!("{}/{who}", self.0)

@@ -122,11 +122,12 @@ impl WorldPorts {
     ) -> Result<Self, IpcError> {
         cleanup_dead_nodes(run);
         let node = node(run, "world")?;
+        let pid = std::process::id();
         let n = ids.len();
         let max_id = ids.iter().copied().max().unwrap_or(0) as usize;
         let dead_event = max_id + 1;
         let senders = n + 1;
-        let ready_name = run.service("ready");
+        let ready_name = run.world_service(pid, "ready");
         let ready = create_with_retry(
             &node,
             run,
@@ -151,10 +152,10 @@ impl WorldPorts {
             .map_err(iox("world ready listener"))?;
         let mut agents = Vec::with_capacity(n);
         for &id in ids {
-            agents.push(Self::agent_link(&node, run, id, max_neighbours)?);
+            agents.push(Self::agent_link(&node, run, pid, id, max_neighbours)?);
         }
         let leader = if with_leader {
-            Some(Self::leader_link(&node, run)?)
+            Some(Self::leader_link(&node, run, pid)?)
         } else {
             None
         };
@@ -172,10 +173,11 @@ impl WorldPorts {
     fn agent_link(
         node: &Node<ipc::Service>,
         run: &RunName,
+        pid: u32,
         id: u32,
         max_neighbours: usize,
     ) -> Result<AgentLink, IpcError> {
-        let nb_name = run.service(&format!("nbhd/{id}"));
+        let nb_name = run.world_service(pid, &format!("nbhd/{id}"));
         let nbhd = create_with_retry(
             node,
             run,
@@ -202,7 +204,7 @@ impl WorldPorts {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(iox(format!("publisher of {nb_name}")))?;
-        let wake_name = run.service(&format!("wake/{id}"));
+        let wake_name = run.world_service(pid, &format!("wake/{id}"));
         let wake = create_with_retry(
             node,
             run,
@@ -223,7 +225,7 @@ impl WorldPorts {
             .notifier_builder()
             .create()
             .map_err(iox(format!("notifier of {wake_name}")))?;
-        let tq_name = run.service(&format!("torque/{id}"));
+        let tq_name = run.world_service(pid, &format!("torque/{id}"));
         let torque = create_with_retry(
             node,
             run,
@@ -259,8 +261,12 @@ impl WorldPorts {
         })
     }
 
-    fn leader_link(node: &Node<ipc::Service>, run: &RunName) -> Result<LeaderLink, IpcError> {
-        let rq_name = run.service("leader/request");
+    fn leader_link(
+        node: &Node<ipc::Service>,
+        run: &RunName,
+        pid: u32,
+    ) -> Result<LeaderLink, IpcError> {
+        let rq_name = run.world_service(pid, "leader/request");
         let request = create_with_retry(
             node,
             run,
@@ -284,7 +290,7 @@ impl WorldPorts {
             .publisher_builder()
             .create()
             .map_err(iox("leader request publisher"))?;
-        let wk_name = run.service("leader/wake");
+        let wk_name = run.world_service(pid, "leader/wake");
         let wake = create_with_retry(
             node,
             run,
@@ -305,7 +311,7 @@ impl WorldPorts {
             .notifier_builder()
             .create()
             .map_err(iox("leader wake notifier"))?;
-        let st_name = run.service("leader/state");
+        let st_name = run.world_service(pid, "leader/state");
         let state = create_with_retry(
             node,
             run,
@@ -529,13 +535,14 @@ impl AgentPorts {
     /// makes this fail with a clear message.
     pub fn open(
         run: &RunName,
+        world_pid: u32,
         id: u32,
         wait: Duration,
         stop: &dyn Fn() -> bool,
     ) -> Result<Self, IpcError> {
         let node = node(run, &format!("agent-{id}"))?;
         let deadline = Instant::now() + wait;
-        let nb_name = run.service(&format!("nbhd/{id}"));
+        let nb_name = run.world_service(world_pid, &format!("nbhd/{id}"));
         let nb = sname(&nb_name)?;
         let nbhd: NbService = open_retry(
             run,
@@ -550,7 +557,7 @@ impl AgentPorts {
             },
             classify_pubsub,
         )?;
-        let wk_name = run.service(&format!("wake/{id}"));
+        let wk_name = run.world_service(world_pid, &format!("wake/{id}"));
         let wk = sname(&wk_name)?;
         let wake: EventService = open_retry(
             run,
@@ -560,7 +567,7 @@ impl AgentPorts {
             || node.service_builder(&wk).event().open(),
             classify_event,
         )?;
-        let rd_name = run.service("ready");
+        let rd_name = run.world_service(world_pid, "ready");
         let rd = sname(&rd_name)?;
         let ready: EventService = open_retry(
             run,
@@ -570,7 +577,7 @@ impl AgentPorts {
             || node.service_builder(&rd).event().open(),
             classify_event,
         )?;
-        let tq_name = run.service(&format!("torque/{id}"));
+        let tq_name = run.world_service(world_pid, &format!("torque/{id}"));
         let tq = sname(&tq_name)?;
         let torque: TorqueService = open_retry(
             run,
@@ -631,11 +638,16 @@ pub struct LeaderPorts {
 }
 
 impl LeaderPorts {
-    pub fn open(run: &RunName, wait: Duration, stop: &dyn Fn() -> bool) -> Result<Self, IpcError> {
+    pub fn open(
+        run: &RunName,
+        world_pid: u32,
+        wait: Duration,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<Self, IpcError> {
         let node = node(run, "leader")?;
         let deadline = Instant::now() + wait;
-        let names =
-            ["leader/request", "leader/wake", "ready", "leader/state"].map(|s| run.service(s));
+        let names = ["leader/request", "leader/wake", "ready", "leader/state"]
+            .map(|s| run.world_service(world_pid, s));
         let sn: Vec<ServiceName> = names.iter().map(|n| sname(n)).collect::<Result<_, _>>()?;
         let request: LeaderRequestService = open_retry(
             run,

@@ -23,10 +23,24 @@ pub struct WorldRecord {
     pub leader: bool,
     pub mode: String,
     pub scenario: String,
+    /// The scenario file the world runs (absolute), for scripts that restart a leader.
+    #[serde(default)]
+    pub scenario_path: String,
 }
 
 impl WorldRecord {
     pub fn new(run: &RunName, robots: Vec<u32>, leader: bool, mode: &str, scenario: &str) -> Self {
+        Self::with_path(run, robots, leader, mode, scenario, "")
+    }
+
+    pub fn with_path(
+        run: &RunName,
+        robots: Vec<u32>,
+        leader: bool,
+        mode: &str,
+        scenario: &str,
+        scenario_path: &str,
+    ) -> Self {
         Self {
             run: run.to_string(),
             pid: std::process::id(),
@@ -36,6 +50,7 @@ impl WorldRecord {
             leader,
             mode: mode.into(),
             scenario: scenario.into(),
+            scenario_path: scenario_path.into(),
         }
     }
 
@@ -126,6 +141,61 @@ pub fn claim(rec: &WorldRecord) -> Result<(), IpcError> {
     std::fs::write(&tmp, text)
         .and_then(|_| std::fs::rename(&tmp, world_file(&run)))
         .map_err(|e| IpcError::Registry(format!("{}: {e}", dir.display())))
+}
+
+/// Waits until run `run` has a live world whose build matches this one,
+/// polling the registry; `stop` interrupts.
+pub fn wait_for_world(
+    run: &RunName,
+    wait: std::time::Duration,
+    stop: &dyn Fn() -> bool,
+) -> Result<WorldRecord, IpcError> {
+    let t = std::time::Instant::now();
+    loop {
+        if let Some(rec) = read(run)? {
+            if rec.is_alive() {
+                rec.compatibility()?;
+                return Ok(rec);
+            }
+        }
+        if stop() {
+            return Err(IpcError::Interrupted);
+        }
+        if t.elapsed() >= wait {
+            return Err(IpcError::Timeout {
+                secs: wait.as_secs_f64(),
+                what: format!("no world of run `{run}` appeared; start it with `world run <scenario> --mode … --run {run}`"),
+            });
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// The pid of run `run`'s live world, if any.
+pub fn live_world_pid(run: &RunName) -> Option<u32> {
+    match read(run) {
+        Ok(Some(rec)) if rec.is_alive() => Some(rec.pid),
+        _ => None,
+    }
+}
+
+/// Every run with a live world.
+pub fn live_runs() -> Vec<WorldRecord> {
+    let mut out = Vec::new();
+    if let Ok(rd) = std::fs::read_dir(runtime_dir()) {
+        for e in rd.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if let Ok(run) = RunName::new(&name) {
+                if let Ok(Some(rec)) = read(&run) {
+                    if rec.is_alive() {
+                        out.push(rec);
+                    }
+                }
+            }
+        }
+    }
+    out.sort_by(|a, b| a.run.cmp(&b.run));
+    out
 }
 
 /// Removes the record if it is ours.

@@ -6,7 +6,7 @@
 use flock::control::{torque, View};
 use flock::ipc::ports::AgentPorts;
 use flock::ipc::{iox, registry, signal, IpcError, RunName};
-use flock::msg::{command, monotonic_ns, TorqueMsg};
+use flock::msg::{command, monotonic_ns, TorqueMsg, HELLO_STEP};
 use std::time::{Duration, Instant};
 
 /// How the agent is started.
@@ -102,6 +102,21 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
         }
         None => None,
     };
+    // announce this process (the world takes a restarted agent back on it)
+    ports
+        .torque_pub
+        .send_copy(TorqueMsg {
+            step: HELLO_STEP,
+            sender: opts.id,
+            pid: std::process::id(),
+            t_publish_ns: monotonic_ns(),
+            ..Default::default()
+        })
+        .map_err(iox("sending hello"))?;
+    ports
+        .ready_notifier
+        .notify()
+        .map_err(iox("notifying the world"))?;
     let mut last_message = Instant::now();
     let mut law_cache: Option<(flock::msg::WireLaw, flock::Law)> = None;
     loop {

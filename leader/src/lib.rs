@@ -6,7 +6,7 @@
 use flock::ipc::ports::LeaderPorts;
 use flock::ipc::{iox, registry, signal, IpcError, RunName};
 use flock::leader::LeaderProfile;
-use flock::msg::{command, monotonic_ns, LeaderMsg, LEADER_ID};
+use flock::msg::{command, monotonic_ns, LeaderMsg, HELLO_STEP, LEADER_ID};
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone)]
@@ -51,6 +51,20 @@ pub fn run(opts: &Options) -> Result<Exit, IpcError> {
 }
 
 fn serve(ports: &LeaderPorts, opts: &Options, world_pid: u32) -> Result<Exit, IpcError> {
+    ports
+        .state_pub
+        .send_copy(LeaderMsg {
+            step: HELLO_STEP,
+            sender: LEADER_ID,
+            pid: std::process::id(),
+            t_publish_ns: monotonic_ns(),
+            ..Default::default()
+        })
+        .map_err(iox("sending hello"))?;
+    ports
+        .ready_notifier
+        .notify()
+        .map_err(iox("notifying the world"))?;
     let mut last_message = Instant::now();
     loop {
         if signal::requested() {

@@ -24,6 +24,10 @@ pub const WORLD_ID: u32 = 0;
 /// Sender id (and wake-up event id) of the leader; robots are 1 … N.
 pub const LEADER_ID: u32 = 0;
 
+/// Step number of the first message a (re)started agent or leader sends: it
+/// says "I am here, with this pid" before the world asks anything.
+pub const HELLO_STEP: u64 = u64::MAX;
+
 /// What the world asks of a process with a message.
 pub mod command {
     /// Compute and answer for this step.

@@ -21,7 +21,8 @@ use flock::ipc::RunName;
 use flock::leader::advance;
 use flock::model::{brake_torque, Torque};
 use flock::msg::{
-    command, monotonic_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, LEADER_ID, WORLD_ID,
+    command, monotonic_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, HELLO_STEP, LEADER_ID,
+    WORLD_ID,
 };
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -89,8 +90,9 @@ struct Agent {
     /// Index of the robot in the world.
     robot: usize,
     alive: bool,
+    /// The agent process's pid, from its messages.
     pid: Option<u32>,
-    /// Step of the torque in hand (this step), if any.
+    /// Whether this step's torque is in hand.
     answered: bool,
     misses: u64,
     consecutive_misses: u64,
@@ -111,18 +113,22 @@ pub struct MultiProcess {
     step_start_ns: u64,
     late_starts: u64,
     max_jitter_ns: u64,
+    late_streak: u64,
+    max_late_streak: u64,
+    start_late_ns: Option<u64>,
     // the leader
     leader_requested: Option<u64>,
     leader_state: Option<(u64, Body)>,
     leader_alive: bool,
+    leader_pid: Option<u32>,
     leader_misses: u64,
     late_torques: u64,
+    /// Last time the expensive node listing ran.
+    last_full_check: Instant,
+    /// A background clean-up of dead nodes' shared memory.
+    cleaner: Option<std::thread::JoinHandle<Vec<String>>>,
     startup: Duration,
     steps: u64,
-    leader_pid: Option<u32>,
-    late_streak: u64,
-    max_late_streak: u64,
-    start_late_ns: Option<u64>,
     steps_csv: Option<crate::output::CsvOut>,
     _registry: RegistryGuard,
 }
@@ -134,6 +140,15 @@ impl Drop for RegistryGuard {
         registry::release(&self.0);
     }
 }
+
+/// When a step starts late (the world's own delay), the agents still get
+/// this long to answer, so that the world catches up instead of missing
+/// every torque until it does.
+const LATE_WINDOW: Duration = Duration::from_millis(2);
+
+/// The node listing behind a full liveness check costs milliseconds: at
+/// most this often.
+const FULL_CHECK_EVERY: Duration = Duration::from_millis(200);
 
 fn sleep_until_ns(t: u64) {
     let ts = libc::timespec {
@@ -241,17 +256,19 @@ impl MultiProcess {
             step_start_ns: 0,
             late_starts: 0,
             max_jitter_ns: 0,
-            leader_requested: None,
-            leader_state: None,
-            leader_alive: true,
-            leader_misses: 0,
-            late_torques: 0,
-            startup: t.elapsed(),
-            steps: 0,
-            leader_pid: None,
             late_streak: 0,
             max_late_streak: 0,
             start_late_ns: None,
+            leader_requested: None,
+            leader_state: None,
+            leader_alive: true,
+            leader_pid: None,
+            leader_misses: 0,
+            late_torques: 0,
+            last_full_check: Instant::now(),
+            cleaner: None,
+            startup: t.elapsed(),
+            steps: 0,
             steps_csv: match &opts.steps_csv {
                 Some(p) => Some(crate::output::csv_out(p)?),
                 None => None,
@@ -286,7 +303,8 @@ impl MultiProcess {
         Ok(())
     }
 
-    fn take_leader(&mut self, k: u64) -> Result<bool> {
+    /// Takes the leader's messages; true when the state of step k is in hand.
+    fn take_leader(&mut self, w: &World, k: u64) -> Result<bool> {
         let mut got = None;
         let mut pid = None;
         self.ports.drain_leader(|m| {
@@ -295,8 +313,15 @@ impl MultiProcess {
                 got = Some(m.state);
             }
         })?;
-        if pid.is_some() {
-            self.leader_pid = pid;
+        if let Some(p) = pid {
+            self.leader_pid = Some(p);
+            if !self.leader_alive && pid_alive(p) {
+                self.leader_alive = true;
+                // a restarted leader answers whatever step it is asked
+                self.leader_requested = None;
+                self.event(w, "leader_rejoined", None, format!("pid {p}"));
+                self.request_leader(w, k)?;
+            }
         }
         if let Some(s) = got {
             self.leader_state = Some((k, s));
@@ -305,54 +330,59 @@ impl MultiProcess {
         Ok(matches!(self.leader_state, Some((s, _)) if s == k))
     }
 
-    /// Marks the agents whose process is gone and cleans up after them.
-    /// The cheap check looks at the pids the agents reported; the full one
-    /// also lists the run's nodes (a few ms) and removes dead ones' resources.
-    fn check_liveness(&mut self, w: &World, full: bool) {
-        let any_dead_pid = self
-            .agents
-            .iter()
-            .any(|a| a.alive && !a.answered && a.pid.is_some_and(|p| !pid_alive(p)));
-        let dead_nodes = if full || any_dead_pid {
-            cleanup_dead_nodes(&self.opts.run)
-        } else {
-            Vec::new()
-        };
+    /// Starts removing what dead processes left in shared memory, off the
+    /// world's loop (it takes milliseconds).
+    fn clean_in_background(&mut self) {
+        if self.cleaner.as_ref().is_some_and(|h| !h.is_finished()) {
+            return;
+        }
+        if let Some(h) = self.cleaner.take() {
+            let _ = h.join();
+        }
+        let run = self.opts.run.clone();
+        self.cleaner = Some(std::thread::spawn(move || cleanup_dead_nodes(&run)));
+    }
+
+    fn lose_agent(&mut self, w: &World, a: usize, why: &str) {
+        self.agents[a].alive = false;
+        let id = self.agents[a].id;
+        let policy = format!("{:?}", self.opts.lost).to_lowercase();
+        self.event(w, "agent_lost", Some(id), format!("{why}; robot {policy}"));
+    }
+
+    /// Marks the agents (and the leader) whose process is gone. The cheap
+    /// check looks at the pids they reported; the full one (at most every
+    /// [`FULL_CHECK_EVERY`]) lists the run's nodes, for processes that died
+    /// before saying who they are.
+    fn check_liveness(&mut self, w: &World, want_full: bool) {
         let mut lost = Vec::new();
         for (a, ag) in self.agents.iter().enumerate() {
-            if !ag.alive || ag.answered {
-                continue;
-            }
-            let by_pid = ag.pid.is_some_and(|p| !pid_alive(p));
-            let by_node = dead_nodes
-                .iter()
-                .any(|n| n.ends_with(&format!("/agent-{}", ag.id)));
-            let gone = !self.ports.agents[a].present();
-            if by_pid || by_node || gone {
+            if ag.alive && !ag.answered && ag.pid.is_some_and(|p| !pid_alive(p)) {
                 lost.push(a);
             }
         }
+        let full = want_full && self.last_full_check.elapsed() >= FULL_CHECK_EVERY;
+        if full {
+            self.last_full_check = Instant::now();
+            let dead = cleanup_dead_nodes(&self.opts.run);
+            for (a, ag) in self.agents.iter().enumerate() {
+                if ag.alive && !ag.answered && !lost.contains(&a) {
+                    let named = dead
+                        .iter()
+                        .any(|n| n.ends_with(&format!("/agent-{}", ag.id)));
+                    if named || !self.ports.agents[a].present() {
+                        lost.push(a);
+                    }
+                }
+            }
+        }
+        let any = !lost.is_empty();
         for a in lost {
-            self.agents[a].alive = false;
-            self.agents[a].pid = None;
-            let id = self.agents[a].id;
-            let policy = self.opts.lost;
-            self.event(
-                w,
-                "agent_lost",
-                Some(id),
-                format!("controller gone; robot {policy:?}").to_lowercase(),
-            );
+            self.lose_agent(w, a, "controller gone");
         }
-        let leader_dead = self.leader_pid.is_some_and(|p| !pid_alive(p));
-        if leader_dead && !full && !any_dead_pid {
-            cleanup_dead_nodes(&self.opts.run);
-        }
-        if self.ports.leader.is_some()
-            && self.leader_alive
-            && (leader_dead || !self.ports.leader_present())
-        {
-            self.leader_pid = None;
+        let leader_dead = self.leader_pid.is_some_and(|p| !pid_alive(p))
+            || (full && !self.ports.leader_present());
+        if self.ports.leader.is_some() && self.leader_alive && leader_dead {
             self.leader_alive = false;
             self.event(
                 w,
@@ -361,6 +391,30 @@ impl MultiProcess {
                 "extrapolating the leader from its last state".into(),
             );
         }
+        if any || leader_dead {
+            self.clean_in_background();
+        }
+    }
+
+    /// A lost agent that said hello again (a restarted process) takes its
+    /// robot back now.
+    fn take_back(&mut self, w: &World) -> Result<()> {
+        for a in 0..self.agents.len() {
+            if self.agents[a].alive || !w.active[self.agents[a].robot] {
+                continue;
+            }
+            let mut pid = None;
+            self.ports.drain_torques(a, |m| pid = Some(m.pid))?;
+            if let Some(p) = pid.filter(|&p| pid_alive(p)) {
+                let ag = &mut self.agents[a];
+                ag.alive = true;
+                ag.pid = Some(p);
+                ag.consecutive_misses = 0;
+                let id = ag.id;
+                self.event(w, "agent_rejoined", Some(id), format!("pid {p}"));
+            }
+        }
+        Ok(())
     }
 
     fn lost_torque(&self, w: &World, i: usize) -> Torque {
@@ -387,52 +441,33 @@ impl Controllers for MultiProcess {
             let p = period.as_nanos() as u64;
             let t0 = *self.t0_ns.get_or_insert_with(monotonic_ns);
             let target = t0 + k * p;
-            sleep_until_ns(target);
             let mut now = monotonic_ns();
             while now < target {
                 sleep_until_ns(target);
                 now = monotonic_ns();
             }
-            let jitter = now - target;
-            self.max_jitter_ns = self.max_jitter_ns.max(jitter);
-            if jitter > p {
+            let late = now - target;
+            self.max_jitter_ns = self.max_jitter_ns.max(late);
+            if late > p {
                 self.late_starts += 1;
                 self.late_streak += 1;
                 self.max_late_streak = self.max_late_streak.max(self.late_streak);
             } else {
                 self.late_streak = 0;
             }
-            self.start_late_ns = Some(jitter);
+            self.start_late_ns = Some(late);
             self.step_start_ns = target;
         } else {
             self.step_start_ns = monotonic_ns();
         }
-        // agents that came back take their robot again (what looks present
-        // may be a dead predecessor's port that a clean-up missed: clean up
-        // once and look again)
-        let candidates = (0..self.agents.len()).any(|a| {
-            !self.agents[a].alive
-                && w.active[self.agents[a].robot]
-                && self.ports.agents[a].present()
-        });
-        if candidates {
-            cleanup_dead_nodes(&self.opts.run);
-        }
-        for a in 0..self.agents.len() {
-            let ag = &self.agents[a];
-            if !ag.alive && w.active[ag.robot] && self.ports.agents[a].present() {
-                self.agents[a].alive = true;
-                self.agents[a].consecutive_misses = 0;
-                let id = self.agents[a].id;
-                self.event(w, "agent_rejoined", Some(id), String::new());
+        if self.cleaner.as_ref().is_some_and(|h| h.is_finished()) {
+            if let Some(h) = self.cleaner.take() {
+                let _ = h.join();
             }
         }
+        self.take_back(w)?;
         if self.ports.leader.is_none() {
             return Ok(None);
-        }
-        if !self.leader_alive && self.ports.leader_present() {
-            self.leader_alive = true;
-            self.event(w, "leader_rejoined", None, String::new());
         }
         self.request_leader(w, k)?;
         let deadline = match self.opts.timing {
@@ -441,7 +476,7 @@ impl Controllers for MultiProcess {
             Timing::Lockstep => Instant::now() + Duration::from_secs(3600),
         };
         let mut last_check = Instant::now();
-        while self.leader_alive && !self.take_leader(k)? {
+        while !self.take_leader(w, k)? && self.leader_alive {
             let now = Instant::now();
             if now >= deadline {
                 break;
@@ -457,7 +492,7 @@ impl Controllers for MultiProcess {
             }
         }
         if !matches!(self.leader_state, Some((s, _)) if s == k) && self.leader_alive {
-            // late or gone? a dead pid is cheap to see
+            // late, or gone? a dead pid is cheap to see
             self.check_liveness(w, false);
         }
         match self.leader_state {
@@ -512,7 +547,8 @@ impl Controllers for MultiProcess {
         }
         let deadline = match self.opts.timing {
             Timing::Realtime { period, margin } => {
-                Some(self.step_start_ns + period.as_nanos() as u64 - margin.as_nanos() as u64)
+                let scheduled = self.step_start_ns + (period - margin).as_nanos() as u64;
+                Some(scheduled.max(monotonic_ns() + LATE_WINDOW.as_nanos() as u64))
             }
             Timing::Lockstep => None,
         };
@@ -541,7 +577,7 @@ impl Controllers for MultiProcess {
                 signalled.extend(
                     self.agents
                         .iter()
-                        .filter(|a| !a.answered)
+                        .filter(|a| a.alive && !a.answered)
                         .map(|a| a.id as usize),
                 );
             }
@@ -549,6 +585,9 @@ impl Controllers for MultiProcess {
                 let Some(&a) = self.by_event.get(&id) else {
                     continue;
                 };
+                if !self.agents[a].alive {
+                    continue; // its hello is taken at the next step
+                }
                 let mut fresh = None;
                 let mut late = 0;
                 let mut pid = None;
@@ -556,7 +595,7 @@ impl Controllers for MultiProcess {
                     pid = Some(m.pid);
                     if m.step == k {
                         fresh = Some(m.tau);
-                    } else {
+                    } else if m.step != HELLO_STEP {
                         late += 1;
                     }
                 })?;
@@ -566,7 +605,7 @@ impl Controllers for MultiProcess {
                     ag.pid = Some(p);
                 }
                 if let (Some(tau), false) = (fresh, ag.answered) {
-                    if ag.alive && w.active[ag.robot] {
+                    if w.active[ag.robot] {
                         torques[ag.robot] = tau;
                         ag.answered = true;
                         ag.consecutive_misses = 0;
@@ -576,6 +615,7 @@ impl Controllers for MultiProcess {
                 }
             }
             if stalled && pending > 0 {
+                // lockstep must not hang on a dead agent
                 last_progress = Instant::now();
                 self.check_liveness(w, true);
                 pending = self
@@ -586,36 +626,44 @@ impl Controllers for MultiProcess {
             }
         }
         self.signalled = signalled;
+        let wait_us = (monotonic_ns() - t_pub) as f64 / 1e3;
         // misses (realtime) and robots without a controller
-        let mut check = None;
+        let mut suspicious = None;
         for a in 0..self.agents.len() {
-            let (i, alive, answered, id) = {
+            let (i, alive, answered) = {
                 let ag = &self.agents[a];
-                (ag.robot, ag.alive, ag.answered, ag.id)
+                (ag.robot, ag.alive, ag.answered)
             };
-            if !w.active[i] {
+            if !w.active[i] || !alive || answered {
                 continue;
             }
-            if !alive {
-                if self.opts.lost == LostPolicy::Remove {
-                    w.active[i] = false;
-                    self.event(w, "robot_removed", Some(id), String::new());
-                } else {
-                    torques[i] = self.lost_torque(w, i);
-                }
-            } else if !answered {
-                // zero-order hold: the previous torque stays
-                let ag = &mut self.agents[a];
-                ag.misses += 1;
-                ag.consecutive_misses += 1;
-                let full = ag.consecutive_misses >= 3;
-                check = Some(check.unwrap_or(false) | full);
-                self.event(w, "deadline_miss", Some(id), String::new());
-            }
+            // zero-order hold: the previous torque stays
+            let ag = &mut self.agents[a];
+            ag.misses += 1;
+            ag.consecutive_misses += 1;
+            let full = ag.consecutive_misses >= 3;
+            let id = ag.id;
+            suspicious = Some(suspicious.unwrap_or(false) | full);
+            self.event(w, "deadline_miss", Some(id), String::new());
         }
-        let wait_us = (monotonic_ns() - t_pub) as f64 / 1e3;
-        if let Some(full) = check {
+        if let Some(full) = suspicious {
             self.check_liveness(w, full);
+        }
+        for a in 0..self.agents.len() {
+            let (i, alive, id) = (
+                self.agents[a].robot,
+                self.agents[a].alive,
+                self.agents[a].id,
+            );
+            if !w.active[i] || alive {
+                continue;
+            }
+            if self.opts.lost == LostPolicy::Remove {
+                w.active[i] = false;
+                self.event(w, "robot_removed", Some(id), String::new());
+            } else {
+                torques[i] = self.lost_torque(w, i);
+            }
         }
         if let Some(c) = &mut self.steps_csv {
             let answered = self.agents.iter().filter(|a| a.answered).count();
@@ -641,6 +689,9 @@ impl Controllers for MultiProcess {
     fn finish(&mut self, _w: &World) -> Result<()> {
         if let Some(c) = &mut self.steps_csv {
             c.commit(true)?;
+        }
+        if let Some(h) = self.cleaner.take() {
+            let _ = h.join();
         }
         // tell every process the run is over
         for a in 0..self.agents.len() {

@@ -122,7 +122,8 @@ pub struct MultiProcess {
     leader_alive: bool,
     leader_pid: Option<u32>,
     leader_misses: u64,
-    late_torques: u64,
+    /// Torques refused: for another step (late ones included) or not finite.
+    rejected_torques: u64,
     /// Last time the expensive node listing ran.
     last_full_check: Instant,
     /// A background clean-up of dead nodes' shared memory.
@@ -264,7 +265,7 @@ impl MultiProcess {
             leader_alive: true,
             leader_pid: None,
             leader_misses: 0,
-            late_torques: 0,
+            rejected_torques: 0,
             last_full_check: Instant::now(),
             cleaner: None,
             startup: t.elapsed(),
@@ -589,24 +590,39 @@ impl Controllers for MultiProcess {
                     continue; // its hello is taken at the next step
                 }
                 let mut fresh = None;
-                let mut late = 0;
+                let mut rejected: Vec<String> = Vec::new();
                 let mut pid = None;
                 self.ports.drain_torques(a, |m| {
                     pid = Some(m.pid);
-                    if m.step == k {
-                        fresh = Some(m.tau);
-                    } else if m.step != HELLO_STEP {
-                        late += 1;
+                    if m.step == HELLO_STEP {
+                        // a hello: nothing to apply
+                    } else if m.step != k {
+                        rejected.push(format!("torque for step {}, not {k}", m.step));
+                    } else if !(m.tau[0].is_finite() && m.tau[1].is_finite()) {
+                        // an answer for this step, but not one to apply
+                        rejected.push(format!("non-finite torque {:?}", m.tau));
+                        fresh = Some(None);
+                    } else {
+                        fresh = Some(Some(m.tau));
                     }
                 })?;
-                self.late_torques += late;
+                if !rejected.is_empty() {
+                    self.rejected_torques += rejected.len() as u64;
+                    let id = self.agents[a].id;
+                    for why in rejected {
+                        self.event(w, "torque_rejected", Some(id), why);
+                    }
+                }
                 let ag = &mut self.agents[a];
                 if let Some(p) = pid {
                     ag.pid = Some(p);
                 }
-                if let (Some(tau), false) = (fresh, ag.answered) {
+                if let (Some(answer), false) = (fresh, ag.answered) {
                     if w.active[ag.robot] {
-                        torques[ag.robot] = tau;
+                        // a rejected answer leaves the previous torque in place
+                        if let Some(tau) = answer {
+                            torques[ag.robot] = tau;
+                        }
                         ag.answered = true;
                         ag.consecutive_misses = 0;
                         pending -= 1;
@@ -733,7 +749,7 @@ impl Controllers for MultiProcess {
                 .filter(|a| a.misses > 0)
                 .map(|a| (a.id, a.misses))
                 .collect(),
-            late_torques: self.late_torques,
+            rejected_torques: self.rejected_torques,
             late_step_starts: self.late_starts,
             max_late_streak: self.max_late_streak,
             max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,

@@ -91,8 +91,10 @@ pub struct ProcessReport {
     /// Misses per agent-step.
     pub deadline_miss_rate: f64,
     pub misses_per_agent: std::collections::BTreeMap<u32, u64>,
-    /// Torques that arrived for an earlier step and were dropped.
-    pub late_torques: u64,
+    /// Torques refused and logged (`torque_rejected`): for a step other than
+    /// the current one (late ones included) or not finite. The robot kept
+    /// its previous torque.
+    pub rejected_torques: u64,
     /// Steps that began more than one period after their absolute time.
     pub late_step_starts: u64,
     /// The longest run of such steps in a row.

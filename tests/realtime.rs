@@ -140,7 +140,7 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         "{misses_before:?} before {lost:?}"
     );
     // the world kept its period around the loss: no more than 3 late starts in a row
-    let mut rd = csv::Reader::from_path(out.join("steps.csv")).unwrap();
+    let mut rd = csv::Reader::from_path(out.join("latency.csv")).unwrap();
     let mut streak = 0;
     for r in rd.records() {
         let r = r.unwrap();

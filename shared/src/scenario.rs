@@ -159,6 +159,19 @@ pub enum ApfKind {
     Apf2,
 }
 
+/// When the control law is evaluated within an integration step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Sampling {
+    /// **[decision]** (SPEC §5) sampled-data control: the torque computed at
+    /// t_k is held over the whole RK4 step (zero-order hold).
+    #[default]
+    Zoh,
+    /// Continuous-time control: the law is re-evaluated at every RK4 stage
+    /// (links and neighbour sets frozen at t_k). In-process engine only.
+    Continuous,
+}
+
 /// Switches between the SPEC decisions (defaults) and the literal thesis.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -175,6 +188,10 @@ pub struct Reading {
     /// C(t) from the Laplacian **[decision]** or the literal adjacency rank.
     #[serde(default)]
     pub connectivity: ConnectivityMeasure,
+    /// `zoh` **[decision]** (torques held over the step) or `continuous`
+    /// (control re-evaluated in every RK4 stage; in-process engine only).
+    #[serde(default)]
+    pub sampling: Sampling,
 }
 
 fn yes() -> bool {
@@ -188,6 +205,7 @@ impl Default for Reading {
             navigation_degree_factor: false,
             beta_velocity: BetaVelocity::default(),
             connectivity: ConnectivityMeasure::default(),
+            sampling: Sampling::Zoh,
         }
     }
 }

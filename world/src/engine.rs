@@ -6,16 +6,19 @@
 //! 1. [`World::sense`]: update the links at t_k and build every robot's
 //!    neighbourhood (what it sees);
 //! 2. the controllers turn each neighbourhood into a torque;
-//! 3. [`World::integrate`]: one RK4 step with the torques held (ZOH).
+//! 3. [`World::integrate`]: one RK4 step with the torques held (ZOH), or,
+//!    with `reading.sampling = "continuous"` (in-process engine only), with
+//!    the control law re-evaluated at every RK4 stage
+//!    ([`World::continuous_step`]).
 
 use flock::beta::Obstacle;
 use flock::body::Body;
-use flock::control::{Algorithm, View};
+use flock::control::{torque, Algorithm, View};
 use flock::grid::dist;
 use flock::leader::LeaderProfile;
 use flock::links::Links;
-use flock::model::{rk4_step, RobotState, Torque};
-use flock::scenario::Scenario;
+use flock::model::{derivative, rk4_step, RobotState, Torque};
+use flock::scenario::{Sampling, Scenario};
 
 /// What a neighbour is (the agent cannot tell; the world and the metrics can).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -247,22 +250,31 @@ impl World {
 
     /// Step 3: one RK4 step of every robot with its torque held (ZOH), then
     /// the divergence guard. On divergence the state is left at t_k.
+    ///
+    /// With `reading.sampling = "continuous"` the step is
+    /// [`World::continuous_step`] instead: `torques` are then only the
+    /// first stage's (they must be the control law's at t_k, as the
+    /// in-process controllers compute them; a multi-process world must
+    /// refuse that sampling).
     pub fn integrate(&mut self, torques: &[Torque]) -> Result<(), Divergence> {
         let sc = &self.scenario;
         let h = sc.step;
-        let next: Vec<RobotState> = self
-            .robots
-            .iter()
-            .zip(torques)
-            .zip(&self.active)
-            .map(|((s, &tau), &a)| {
-                if a {
-                    rk4_step(s, tau, h, &sc.params)
-                } else {
-                    *s
-                }
-            })
-            .collect();
+        let next: Vec<RobotState> = match sc.reading.sampling {
+            Sampling::Zoh => self
+                .robots
+                .iter()
+                .zip(torques)
+                .zip(&self.active)
+                .map(|((s, &tau), &a)| {
+                    if a {
+                        rk4_step(s, tau, h, &sc.params)
+                    } else {
+                        *s
+                    }
+                })
+                .collect(),
+            Sampling::Continuous => self.continuous_step(torques),
+        };
         let t = sc.time(self.k + 1);
         for (i, s) in next.iter().enumerate() {
             if !self.active[i] {
@@ -294,5 +306,135 @@ impl World {
         self.robots = next;
         self.k += 1;
         Ok(())
+    }
+}
+
+/// `s + a k`, component by component (as [`flock::model::rk4_step_with`]).
+fn axpy(s: &RobotState, k: &RobotState, a: f64) -> RobotState {
+    RobotState {
+        x: s.x + a * k.x,
+        y: s.y + a * k.y,
+        theta: s.theta + a * k.theta,
+        phi_r: s.phi_r + a * k.phi_r,
+        phi_l: s.phi_l + a * k.phi_l,
+        v: s.v + a * k.v,
+        omega: s.omega + a * k.omega,
+    }
+}
+
+impl World {
+    /// One classic RK4 step of the whole flock with the control law
+    /// re-evaluated at every stage: continuous-time control, against the
+    /// sampled-data (ZOH) control of SPEC §5. Returns the states at t_k+1
+    /// (the caller applies the divergence guard).
+    ///
+    /// - Stage 1 uses `torques`, the law at t_k (what the in-process
+    ///   controllers computed from the neighbourhoods of [`World::sense`]).
+    /// - Stages 2–4 (at t_k + h/2, t_k + h/2, t_k + h) re-evaluate the law
+    ///   of every active robot on the stage's states: the links and the
+    ///   neighbour sets (which robots, whether the leader, which β-agents)
+    ///   stay those of t_k, but every neighbour's state is the stage's: the
+    ///   linked robots' stage states, the leader at the stage's time (from
+    ///   its profile), the β-agents induced by the robot's stage state, and
+    ///   in algorithm 3 the broadcast p_0 at the stage's time.
+    /// - Removed robots do not move.
+    ///
+    /// The arithmetic per component is that of [`flock::model::rk4_step`],
+    /// so a law that did not depend on the state would give the ZOH step
+    /// bit for bit.
+    pub fn continuous_step(&self, torques: &[Torque]) -> Vec<RobotState> {
+        let sc = &self.scenario;
+        let h = sc.step;
+        let p = &sc.params;
+        let t0 = self.t();
+        let y = &self.robots;
+        let mut buf: Vec<Body> = Vec::with_capacity(self.nb.max_len());
+        let k1: Vec<RobotState> = y
+            .iter()
+            .zip(torques)
+            .zip(&self.active)
+            .map(|((s, &tau), &a)| {
+                if a {
+                    derivative(s, tau, p)
+                } else {
+                    RobotState::default()
+                }
+            })
+            .collect();
+        let stage = |k: &[RobotState], a: f64| -> Vec<RobotState> {
+            y.iter().zip(k).map(|(s, k)| axpy(s, k, a)).collect()
+        };
+        let y2 = stage(&k1, 0.5 * h);
+        let k2 = self.stage_derivatives(&y2, t0 + 0.5 * h, &mut buf);
+        let y3 = stage(&k2, 0.5 * h);
+        let k3 = self.stage_derivatives(&y3, t0 + 0.5 * h, &mut buf);
+        let y4 = stage(&k3, h);
+        let k4 = self.stage_derivatives(&y4, t0 + h, &mut buf);
+        let w = h / 6.0;
+        (0..y.len())
+            .map(|i| {
+                if !self.active[i] {
+                    return y[i];
+                }
+                let (s, a, b, c, d) = (&y[i], &k1[i], &k2[i], &k3[i], &k4[i]);
+                let f = |y: f64, a: f64, b: f64, c: f64, d: f64| {
+                    y + w * (a + 2.0 * b + 2.0 * c + d)
+                };
+                RobotState {
+                    x: f(s.x, a.x, b.x, c.x, d.x),
+                    y: f(s.y, a.y, b.y, c.y, d.y),
+                    theta: f(s.theta, a.theta, b.theta, c.theta, d.theta),
+                    phi_r: f(s.phi_r, a.phi_r, b.phi_r, c.phi_r, d.phi_r),
+                    phi_l: f(s.phi_l, a.phi_l, b.phi_l, c.phi_l, d.phi_l),
+                    v: f(s.v, a.v, b.v, c.v, d.v),
+                    omega: f(s.omega, a.omega, b.omega, c.omega, d.omega),
+                }
+            })
+            .collect()
+    }
+
+    /// The state derivative of every robot with the control law evaluated
+    /// on `states` at time `t`, over the neighbour sets of t_k.
+    fn stage_derivatives(
+        &self,
+        states: &[RobotState],
+        t: f64,
+        buf: &mut Vec<Body>,
+    ) -> Vec<RobotState> {
+        let sc = &self.scenario;
+        let d = sc.params.d;
+        let leader = sc.leader.map(|l| l.state_at(t, d));
+        let broadcast = match sc.algorithm {
+            Algorithm::Obstacle => leader.map(|l| l.p),
+            _ => None,
+        };
+        (0..states.len())
+            .map(|i| {
+                if !self.active[i] {
+                    return RobotState::default();
+                }
+                let me = &states[i];
+                buf.clear();
+                for k in self.nb.kinds(i) {
+                    buf.push(match *k {
+                        NeighbourKind::Robot(j) => Body::of_robot(&states[j as usize]),
+                        NeighbourKind::Leader => {
+                            leader.expect("a leader neighbour needs a leader profile")
+                        }
+                        NeighbourKind::Beta(k) => sc.obstacles[k as usize].beta_agent(
+                            me,
+                            d,
+                            sc.reading.beta_velocity,
+                        ),
+                    });
+                }
+                let view = View {
+                    own: Body::of_robot(me),
+                    neighbours: buf,
+                    leader_broadcast: broadcast,
+                };
+                derivative(me, torque(&sc.law, &view), &sc.params)
+            })
+            .collect()
     }
 }

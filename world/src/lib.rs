@@ -4,6 +4,7 @@
 
 pub mod engine;
 pub mod generate;
+pub mod latency;
 pub mod multiprocess;
 pub mod observe;
 pub mod output;

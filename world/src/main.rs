@@ -348,7 +348,8 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
                 stall_check: Duration::from_millis(50),
                 lost: a.lost.unwrap_or(world.scenario.file.processes.lost),
                 brake_time: world.scenario.file.processes.brake_time,
-                steps_csv: Some(a.out.join("steps.csv")),
+                latency_dir: Some(a.out.clone()),
+                answer_timeout: Duration::from_secs(1),
                 scenario_path: std::fs::canonicalize(&a.scenario)
                     .unwrap_or_else(|_| a.scenario.clone())
                     .to_string_lossy()

@@ -10,6 +10,7 @@
 //!   keeps its previous torque (zero-order hold) and the miss is counted.
 
 use crate::engine::World;
+use crate::latency::{LatencyRecorder, Timestamps};
 use crate::observe::{Event, ProcessReport};
 use crate::run::Controllers;
 use anyhow::{bail, Context, Result};
@@ -66,23 +67,11 @@ pub struct Options {
     pub brake_time: f64,
     /// The scenario file (recorded in the run registry for scripts).
     pub scenario_path: String,
-    /// Where to write `steps.csv` (the per-step timing), if anywhere.
-    pub steps_csv: Option<std::path::PathBuf>,
-}
-
-/// One row of `steps.csv`.
-#[derive(Debug, serde::Serialize)]
-struct StepRow {
-    step: u64,
-    /// Realtime: how late the step began against its absolute time \[µs\].
-    start_late_us: Option<f64>,
-    /// From publishing the neighbourhoods to the last torque (or the
-    /// deadline) \[µs\].
-    wait_us: f64,
-    answered: usize,
-    missed: usize,
-    /// Robots without a live agent.
-    lost: usize,
+    /// Where to write `latency.csv` and `latency.json`, if anywhere.
+    pub latency_dir: Option<std::path::PathBuf>,
+    /// Lockstep: an agent that is alive but gives no valid answer for this
+    /// long is passed over for the step (its robot keeps its torque).
+    pub answer_timeout: Duration,
 }
 
 struct Agent {
@@ -130,7 +119,7 @@ pub struct MultiProcess {
     cleaner: Option<std::thread::JoinHandle<Vec<String>>>,
     startup: Duration,
     steps: u64,
-    steps_csv: Option<crate::output::CsvOut>,
+    latency: LatencyRecorder,
     _registry: RegistryGuard,
 }
 
@@ -270,10 +259,14 @@ impl MultiProcess {
             cleaner: None,
             startup: t.elapsed(),
             steps: 0,
-            steps_csv: match &opts.steps_csv {
-                Some(p) => Some(crate::output::csv_out(p)?),
-                None => None,
-            },
+            latency: LatencyRecorder::new(
+                opts.timing.name(),
+                &sc.ids,
+                match &opts.latency_dir {
+                    Some(d) => Some(crate::output::csv_out(&d.join("latency.csv"))?),
+                    None => None,
+                },
+            ),
             opts,
             _registry: guard,
         })
@@ -559,8 +552,13 @@ impl Controllers for MultiProcess {
             .filter(|ag| ag.alive && w.active[ag.robot])
             .count();
         let mut last_progress = Instant::now();
+        let step_began = Instant::now();
         let mut signalled = std::mem::take(&mut self.signalled);
         while pending > 0 {
+            if deadline.is_none() && step_began.elapsed() > self.opts.answer_timeout {
+                // alive but silent (stopped, or answering nonsense): go on
+                break;
+            }
             let wait = match deadline {
                 Some(d) => {
                     let now = monotonic_ns();
@@ -592,6 +590,8 @@ impl Controllers for MultiProcess {
                 let mut fresh = None;
                 let mut rejected: Vec<String> = Vec::new();
                 let mut pid = None;
+                let mut stamps = None;
+                let t_recv = monotonic_ns();
                 self.ports.drain_torques(a, |m| {
                     pid = Some(m.pid);
                     if m.step == HELLO_STEP {
@@ -604,6 +604,12 @@ impl Controllers for MultiProcess {
                         fresh = Some(None);
                     } else {
                         fresh = Some(Some(m.tau));
+                        stamps = Some(Timestamps {
+                            world_publish: m.t_world_publish_ns,
+                            agent_receive: m.t_receive_ns,
+                            agent_publish: m.t_publish_ns,
+                            world_receive: t_recv,
+                        });
                     }
                 })?;
                 if !rejected.is_empty() {
@@ -622,6 +628,9 @@ impl Controllers for MultiProcess {
                         // a rejected answer leaves the previous torque in place
                         if let Some(tau) = answer {
                             torques[ag.robot] = tau;
+                            if let Some(ts) = stamps {
+                                self.latency.exchange(a, ts);
+                            }
                         }
                         ag.answered = true;
                         ag.consecutive_misses = 0;
@@ -681,21 +690,22 @@ impl Controllers for MultiProcess {
                 torques[i] = self.lost_torque(w, i);
             }
         }
-        if let Some(c) = &mut self.steps_csv {
-            let answered = self.agents.iter().filter(|a| a.answered).count();
-            let lost = self.agents.iter().filter(|a| !a.alive).count();
-            c.serialize(StepRow {
-                step: k,
-                start_late_us: self.start_late_ns.map(|n| n as f64 / 1e3),
-                wait_us,
-                answered,
-                missed: self.agents.len() - answered - lost,
-                lost,
-            })?;
-            c.commit(false)?;
-        }
+        let answered = self.agents.iter().filter(|a| a.answered).count();
+        let lost = self.agents.iter().filter(|a| !a.alive).count();
+        self.latency.step(
+            k,
+            self.start_late_ns,
+            (wait_us * 1e3) as u64,
+            answered,
+            self.agents.len() - answered - lost,
+            lost,
+        );
         self.steps += 1;
         Ok(())
+    }
+
+    fn world_time(&mut self, ns: u64) -> Result<()> {
+        self.latency.world_time(ns)
     }
 
     fn events(&mut self) -> Vec<Event> {
@@ -703,8 +713,10 @@ impl Controllers for MultiProcess {
     }
 
     fn finish(&mut self, _w: &World) -> Result<()> {
-        if let Some(c) = &mut self.steps_csv {
-            c.commit(true)?;
+        self.latency.finish()?;
+        if let Some(d) = &self.opts.latency_dir {
+            let text = serde_json::to_string_pretty(&self.latency.report())? + "\n";
+            std::fs::write(d.join("latency.json"), text)?;
         }
         if let Some(h) = self.cleaner.take() {
             let _ = h.join();
@@ -755,6 +767,8 @@ impl Controllers for MultiProcess {
             max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,
             leader_misses: self.leader_misses,
             lost_policy: self.opts.lost,
+            steps_meeting_deadline: self.latency.report().steps_meeting_deadline,
+            latency: self.latency.report().run,
         })
     }
 }

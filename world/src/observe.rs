@@ -103,6 +103,10 @@ pub struct ProcessReport {
     /// Steps for which the leader's state was extrapolated.
     pub leader_misses: u64,
     pub lost_policy: crate::multiprocess::LostPolicy,
+    /// Steps at which every live agent's torque arrived in time.
+    pub steps_meeting_deadline: u64,
+    /// The run's latency figures (per agent: `latency.json`).
+    pub latency: std::collections::BTreeMap<&'static str, crate::latency::Stats>,
 }
 
 /// Accumulates the per-step metrics into the summary.

@@ -21,6 +21,11 @@ pub trait Controllers {
     /// neighbourhoods at t_k. Entries of robots without a fresh torque keep
     /// their previous value (zero-order hold). May remove robots.
     fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()>;
+    /// The world's own work of the step just done (sensing, metrics,
+    /// logging, integration) \[ns\].
+    fn world_time(&mut self, _ns: u64) -> Result<()> {
+        Ok(())
+    }
     /// What happened to the processes during the step.
     fn events(&mut self) -> Vec<Event> {
         Vec::new()
@@ -101,8 +106,11 @@ pub fn run(
             if let Some(l) = ctl.begin_step(&world)? {
                 world.set_leader(l);
             }
+            let t_a = Instant::now();
             world.sense(|i, j, d| obs.pair(i, j, d, collision_distance));
+            let sensing = t_a.elapsed();
             ctl.torques(&mut world, &mut torques)?;
+            let t_c = Instant::now();
             for e in ctl.events() {
                 *obs.summary.events.entry(e.kind.clone()).or_default() += 1;
                 out.event(&e)?;
@@ -115,13 +123,17 @@ pub fn run(
             out.step(&world, &torques, &m)?;
             progress.step(&world);
             if world.finished() {
+                ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
                 obs.summary.completed = true;
                 return Ok(());
             }
             if stop() {
+                ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
                 return Ok(());
             }
-            if let Err(d) = world.integrate(&torques) {
+            let integrated = world.integrate(&torques);
+            ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
+            if let Err(d) = integrated {
                 obs.diverged(d);
                 return Ok(());
             }
@@ -215,6 +227,18 @@ pub fn describe(s: &Summary) -> String {
     if !s.events.is_empty() {
         let ev: Vec<String> = s.events.iter().map(|(k, n)| format!("{k} {n}")).collect();
         writeln!(o, "  events: {}", ev.join(", ")).ok();
+    }
+    if let Some(p) = &s.processes {
+        if !p.latency.is_empty() {
+            let rep = crate::latency::LatencyReport {
+                timing: p.timing.clone(),
+                steps: p.steps,
+                steps_meeting_deadline: p.steps_meeting_deadline,
+                run: p.latency.clone(),
+                per_agent: Default::default(),
+            };
+            o.push_str(&crate::latency::table(&rep));
+        }
     }
     o
 }

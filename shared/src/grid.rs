@@ -101,25 +101,32 @@ impl Grid {
         mut f: impl FnMut(usize, usize, f64),
     ) {
         debug_assert!(radius <= self.cell * (1.0 + 1e-12));
+        // half stencil: each pair of cells is visited once, from the cell
+        // that comes first
+        const FORWARD: [(i64, i64); 4] = [(1, -1), (1, 0), (1, 1), (0, 1)];
         for &((cx, cy), s, e) in &self.runs {
-            for dx in -1..=1i64 {
-                for dy in -1..=1i64 {
-                    let Some(&(s2, e2)) =
-                        self.cells.get(&(cx.wrapping_add(dx), cy.wrapping_add(dy)))
-                    else {
-                        continue;
-                    };
-                    for a in s..e {
-                        let i = self.order[a as usize] as usize;
-                        for b in s2..e2 {
-                            let j = self.order[b as usize] as usize;
-                            if j <= i {
-                                continue;
-                            }
-                            let d = dist(points[i], points[j]);
-                            if d < radius {
-                                f(i, j, d);
-                            }
+            let run = &self.order[s as usize..e as usize];
+            for (a, &i) in run.iter().enumerate() {
+                for &j in &run[a + 1..] {
+                    let d = dist(points[i as usize], points[j as usize]);
+                    if d < radius {
+                        let (i, j) = if i < j { (i, j) } else { (j, i) };
+                        f(i as usize, j as usize, d);
+                    }
+                }
+            }
+            for (dx, dy) in FORWARD {
+                let Some(&(s2, e2)) = self.cells.get(&(cx.wrapping_add(dx), cy.wrapping_add(dy)))
+                else {
+                    continue;
+                };
+                let other = &self.order[s2 as usize..e2 as usize];
+                for &i in run {
+                    for &j in other {
+                        let d = dist(points[i as usize], points[j as usize]);
+                        if d < radius {
+                            let (i, j) = if i < j { (i, j) } else { (j, i) };
+                            f(i as usize, j as usize, d);
                         }
                     }
                 }

@@ -40,6 +40,9 @@ pub trait Controllers {
     }
 }
 
+/// Flocks at least this large have their control laws evaluated on all cores.
+pub const PARALLEL_FROM: usize = 512;
+
 /// Every controller called in this process, from the same pure function the
 /// agent processes use.
 #[derive(Debug, Default)]
@@ -53,10 +56,17 @@ impl Controllers for InProcess {
 
     fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
         let law = &w.scenario.law;
-        for (i, tau) in torques.iter_mut().enumerate() {
+        let one = |(i, tau): (usize, &mut Torque)| {
             if w.active[i] {
                 *tau = torque(law, &w.view(i));
             }
+        };
+        // each robot's law is independent: big flocks use every core (same bits)
+        if torques.len() >= PARALLEL_FROM {
+            use rayon::prelude::*;
+            torques.par_iter_mut().enumerate().for_each(one);
+        } else {
+            torques.iter_mut().enumerate().for_each(one);
         }
         Ok(())
     }

@@ -85,6 +85,10 @@ enum Cmd {
         #[arg(long)]
         run: String,
     },
+    /// Run a scenario over many seeds and parameter values (in-process, in
+    /// parallel) and write runs.csv and the success rates (rates.csv).
+    #[command(args_override_self = true)]
+    Sweep(world::sweep::SweepArgs),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -142,6 +146,23 @@ struct RunArgs {
     /// world's own work (torques must arrive before period − margin).
     #[arg(long, default_value_t = 1.0)]
     margin_ms: f64,
+}
+
+/// The progress bar, fed with the live agents and misses of a multi-process run.
+struct LiveBar {
+    bar: world::progress::Bar,
+    live: Option<multiprocess::Live>,
+}
+
+impl run::Progress for LiveBar {
+    fn step(&mut self, w: &World) {
+        if let Some(l) = &self.live {
+            use std::sync::atomic::Ordering::Relaxed;
+            self.bar.set_agents(l.agents.load(Relaxed), l.total);
+            self.bar.set_misses(l.misses.load(Relaxed));
+        }
+        self.bar.step(w);
+    }
 }
 
 fn parse_lost(s: &str) -> Result<LostPolicy, String> {
@@ -282,6 +303,7 @@ fn real_main(cli: Cli) -> Result<i32> {
                 }
             }
         }
+        Cmd::Sweep(a) => world::sweep::cli(a),
         Cmd::Clean { run } => {
             let run = RunName::new(&run)?;
             let done = flock::ipc::cleanup::clean_run(&run);
@@ -331,6 +353,7 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
         every: a.log_every,
     };
     let mut out = output::RunOutput::create(&a.out, &world, opts)?;
+    let mut live = None;
     let (mut ctl, mode): (Box<dyn run::Controllers>, &str) = match a.mode {
         None => (Box::new(run::InProcess), "in-process"),
         Some(m) => {
@@ -369,18 +392,35 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
                 );
             }
             let ctl = MultiProcess::start(&world, mp, &signal::requested)?;
+            live = Some(ctl.live());
             (Box::new(ctl), timing.name())
         }
+    };
+    let mut bar = LiveBar {
+        bar: world::progress::Bar::new(a.quiet),
+        live,
     };
     let outcome = run::run(
         world,
         ctl.as_mut(),
         &mut out,
         mode,
-        &mut (),
+        &mut bar,
         &signal::requested,
     )?;
+    bar.bar.clear();
     drop(ctl);
+    if a.plot {
+        match world::plot::plot_run(&a.out, &world::plot::PlotOptions::default()) {
+            Ok(files) if !a.quiet => println!(
+                "  figures: {} files in {}",
+                files.len(),
+                a.out.join("figures").display()
+            ),
+            Ok(_) => {}
+            Err(e) => eprintln!("warning: the figures could not be drawn: {e}"),
+        }
+    }
     if !a.quiet {
         print!("{}", run::describe(&outcome.summary));
         println!("  output: {}", a.out.display());

@@ -120,7 +120,16 @@ pub struct MultiProcess {
     startup: Duration,
     steps: u64,
     latency: LatencyRecorder,
+    live: Live,
     _registry: RegistryGuard,
+}
+
+/// Counters a progress display can read while the run goes.
+#[derive(Debug, Clone, Default)]
+pub struct Live {
+    pub agents: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    pub misses: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    pub total: usize,
 }
 
 struct RegistryGuard(RunName);
@@ -259,6 +268,10 @@ impl MultiProcess {
             cleaner: None,
             startup: t.elapsed(),
             steps: 0,
+            live: Live {
+                total: sc.n(),
+                ..Default::default()
+            },
             latency: LatencyRecorder::new(
                 opts.timing.name(),
                 &sc.ids,
@@ -270,6 +283,11 @@ impl MultiProcess {
             opts,
             _registry: guard,
         })
+    }
+
+    /// Counters for a progress display.
+    pub fn live(&self) -> Live {
+        self.live.clone()
     }
 
     fn event(&mut self, w: &World, kind: &str, robot: Option<u32>, detail: String) {
@@ -692,6 +710,12 @@ impl Controllers for MultiProcess {
         }
         let answered = self.agents.iter().filter(|a| a.answered).count();
         let lost = self.agents.iter().filter(|a| !a.alive).count();
+        {
+            use std::sync::atomic::Ordering::Relaxed;
+            self.live.agents.store(self.agents.len() - lost, Relaxed);
+            let misses = self.agents.iter().map(|a| a.misses).sum();
+            self.live.misses.store(misses, Relaxed);
+        }
         self.latency.step(
             k,
             self.start_late_ns,

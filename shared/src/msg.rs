@@ -49,6 +49,24 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// Sleeps until CLOCK_MONOTONIC reaches `t` \[ns\] (an absolute deadline,
+/// so periods do not drift); returns early only on a signal.
+pub fn sleep_until_ns(t: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a timespec we own.
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
+    }
+}
+
 /// The control law's parameters as plain data, so that an agent needs
 /// nothing but its id and the run name (and is restartable at any moment).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]

@@ -22,8 +22,8 @@ use flock::ipc::RunName;
 use flock::leader::advance;
 use flock::model::{brake_torque, Torque};
 use flock::msg::{
-    command, monotonic_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, HELLO_STEP, LEADER_ID,
-    WORLD_ID,
+    command, monotonic_ns, sleep_until_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, HELLO_STEP,
+    LEADER_ID, WORLD_ID,
 };
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -148,23 +148,6 @@ const LATE_WINDOW: Duration = Duration::from_millis(2);
 /// The node listing behind a full liveness check costs milliseconds: at
 /// most this often.
 const FULL_CHECK_EVERY: Duration = Duration::from_millis(200);
-
-fn sleep_until_ns(t: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a timespec we own;
-    // EINTR just ends the sleep early and the caller re-checks the clock.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        );
-    }
-}
 
 impl MultiProcess {
     /// Claims the run name, creates every service sized for the scenario,

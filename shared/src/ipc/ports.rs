@@ -65,6 +65,59 @@ fn create_with_retry<T>(
     })
 }
 
+/// A service of plain messages with one publisher, created by the world.
+fn plain_service<T: std::fmt::Debug + ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    run: &RunName,
+    name: &str,
+    buffer: usize,
+) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+    create_with_retry(
+        node,
+        run,
+        name,
+        MessagingPattern::PublishSubscribe,
+        || {
+            node.service_builder(&sname(name).map_err(|e| e.to_string())?)
+                .publish_subscribe::<T>()
+                // one live publisher: a second process for the same end is refused
+                .max_publishers(1)
+                .max_subscribers(SPARE)
+                .max_nodes(2 * SPARE)
+                .subscriber_max_buffer_size(buffer)
+                .history_size(0)
+                .enable_safe_overflow(true)
+                .create()
+                .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
+        },
+        |e| e.contains("AlreadyExists"),
+    )
+}
+
+/// A wake-up event service between the world and one process.
+fn wake_service(
+    node: &Node<ipc::Service>,
+    run: &RunName,
+    name: &str,
+) -> Result<EventService, IpcError> {
+    create_with_retry(
+        node,
+        run,
+        name,
+        MessagingPattern::Event,
+        || {
+            node.service_builder(&sname(name).map_err(|e| e.to_string())?)
+                .event()
+                .max_notifiers(SPARE)
+                .max_listeners(SPARE)
+                .max_nodes(2 * SPARE)
+                .create()
+                .map_err(|e| format!("{e:?}"))
+        },
+        |e| e.contains("AlreadyExists"),
+    )
+}
+
 /// The world's end of one agent.
 pub struct AgentLink {
     pub id: u32,
@@ -205,47 +258,13 @@ impl WorldPorts {
             .create()
             .map_err(iox(format!("publisher of {nb_name}")))?;
         let wake_name = run.world_service(pid, &format!("wake/{id}"));
-        let wake = create_with_retry(
-            node,
-            run,
-            &wake_name,
-            MessagingPattern::Event,
-            || {
-                node.service_builder(&sname(&wake_name).map_err(|e| e.to_string())?)
-                    .event()
-                    .max_notifiers(SPARE)
-                    .max_listeners(SPARE)
-                    .max_nodes(2 * SPARE)
-                    .create()
-                    .map_err(|e| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let wake = wake_service(node, run, &wake_name)?;
         let wake_notifier = wake
             .notifier_builder()
             .create()
             .map_err(iox(format!("notifier of {wake_name}")))?;
         let tq_name = run.world_service(pid, &format!("torque/{id}"));
-        let torque = create_with_retry(
-            node,
-            run,
-            &tq_name,
-            MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&tq_name).map_err(|e| e.to_string())?)
-                    .publish_subscribe::<TorqueMsg>()
-                    // one live publisher: a second agent with the same id is refused
-                    .max_publishers(1)
-                    .max_subscribers(SPARE)
-                    .max_nodes(2 * SPARE)
-                    .subscriber_max_buffer_size(4)
-                    .history_size(0)
-                    .enable_safe_overflow(true)
-                    .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let torque: TorqueService = plain_service(node, run, &tq_name, 4)?;
         let torque_sub = torque
             .subscriber_builder()
             .create()
@@ -267,70 +286,19 @@ impl WorldPorts {
         pid: u32,
     ) -> Result<LeaderLink, IpcError> {
         let rq_name = run.world_service(pid, "leader/request");
-        let request = create_with_retry(
-            node,
-            run,
-            &rq_name,
-            MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&rq_name).map_err(|e| e.to_string())?)
-                    .publish_subscribe::<LeaderRequest>()
-                    .max_publishers(1)
-                    .max_subscribers(SPARE)
-                    .max_nodes(2 * SPARE)
-                    .subscriber_max_buffer_size(4)
-                    .history_size(0)
-                    .enable_safe_overflow(true)
-                    .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let request: LeaderRequestService = plain_service(node, run, &rq_name, 4)?;
         let request_pub = request
             .publisher_builder()
             .create()
             .map_err(iox("leader request publisher"))?;
         let wk_name = run.world_service(pid, "leader/wake");
-        let wake = create_with_retry(
-            node,
-            run,
-            &wk_name,
-            MessagingPattern::Event,
-            || {
-                node.service_builder(&sname(&wk_name).map_err(|e| e.to_string())?)
-                    .event()
-                    .max_notifiers(SPARE)
-                    .max_listeners(SPARE)
-                    .max_nodes(2 * SPARE)
-                    .create()
-                    .map_err(|e| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let wake = wake_service(node, run, &wk_name)?;
         let wake_notifier = wake
             .notifier_builder()
             .create()
             .map_err(iox("leader wake notifier"))?;
         let st_name = run.world_service(pid, "leader/state");
-        let state = create_with_retry(
-            node,
-            run,
-            &st_name,
-            MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&st_name).map_err(|e| e.to_string())?)
-                    .publish_subscribe::<LeaderMsg>()
-                    .max_publishers(1)
-                    .max_subscribers(SPARE)
-                    .max_nodes(2 * SPARE)
-                    .subscriber_max_buffer_size(4)
-                    .history_size(0)
-                    .enable_safe_overflow(true)
-                    .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let state: LeaderStateService = plain_service(node, run, &st_name, 4)?;
         let state_sub = state
             .subscriber_builder()
             .create()

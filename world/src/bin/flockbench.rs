@@ -13,7 +13,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use flock::ipc::{self as fipc, RunName};
-use flock::msg::monotonic_ns;
+use flock::msg::{monotonic_ns, sleep_until_ns};
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -396,22 +396,7 @@ impl From<Stats> for StatsDe {
     }
 }
 
-fn sleep_until_ns(t: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a timespec we own.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        );
-    }
-}
-
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 type PingService =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, u64, ()>;
 
@@ -429,51 +414,29 @@ fn ping_ports(
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         let r = (|| -> Result<_> {
-            let (ping, pong, wping, wpong) = (
-                svc("ping")?,
-                svc("pong")?,
-                svc("wake-ping")?,
-                svc("wake-pong")?,
-            );
-            if create {
-                Ok((
-                    node.service_builder(&ping)
-                        .publish_subscribe::<u64>()
-                        .create()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                    node.service_builder(&pong)
-                        .publish_subscribe::<u64>()
-                        .create()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                    node.service_builder(&wping)
-                        .event()
-                        .create()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                    node.service_builder(&wpong)
-                        .event()
-                        .create()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                ))
-            } else {
-                Ok((
-                    node.service_builder(&ping)
-                        .publish_subscribe::<u64>()
-                        .open()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                    node.service_builder(&pong)
-                        .publish_subscribe::<u64>()
-                        .open()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                    node.service_builder(&wping)
-                        .event()
-                        .open()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                    node.service_builder(&wpong)
-                        .event()
-                        .open()
-                        .map_err(|e| anyhow::anyhow!("{e:?}"))?,
-                ))
-            }
+            let err = |e: &dyn std::fmt::Debug| anyhow::anyhow!("{e:?}");
+            let pubsub = |n: &str| -> Result<PingService> {
+                let b = node.service_builder(&svc(n)?).publish_subscribe::<u64>();
+                if create {
+                    b.create().map_err(|e| err(&e))
+                } else {
+                    b.open().map_err(|e| err(&e))
+                }
+            };
+            let event = |n: &str| -> Result<EventFactory> {
+                let b = node.service_builder(&svc(n)?).event();
+                if create {
+                    b.create().map_err(|e| err(&e))
+                } else {
+                    b.open().map_err(|e| err(&e))
+                }
+            };
+            Ok((
+                pubsub("ping")?,
+                pubsub("pong")?,
+                event("wake-ping")?,
+                event("wake-pong")?,
+            ))
         })();
         match r {
             Ok(p) => return Ok(p),

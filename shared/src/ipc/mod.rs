@@ -2,18 +2,22 @@
 //! one configuration, the service names of a run, the ports of each kind of
 //! process, the run registry and the clean-up of what dead processes leave.
 //!
-//! Services of run `R` (all created by the world, sized for the scenario's N;
-//! agents and the leader only open them):
+//! Services of run `R` whose world process has pid `P` (all created by the
+//! world, sized for the scenario's N; agents and the leader only open them,
+//! after reading `P` from the run registry):
 //!
 //! | service | pattern | from → to |
 //! |---|---|---|
-//! | `flock/R/nbhd/<id>` | publish-subscribe `[Body]` + [`NeighbourhoodHeader`] | world → agent id |
-//! | `flock/R/wake/<id>` | event | world → agent id |
-//! | `flock/R/torque/<id>` | publish-subscribe [`TorqueMsg`] | agent id → world |
-//! | `flock/R/ready` | event, event id = sender id (0 = leader) | agents, leader → world |
-//! | `flock/R/leader/request` | publish-subscribe [`LeaderRequest`] | world → leader |
-//! | `flock/R/leader/wake` | event | world → leader |
-//! | `flock/R/leader/state` | publish-subscribe [`LeaderMsg`] | leader → world |
+//! | `flock/R/wP/nbhd/<id>` | publish-subscribe `[Body]` + [`NeighbourhoodHeader`] | world → agent id |
+//! | `flock/R/wP/wake/<id>` | event | world → agent id |
+//! | `flock/R/wP/torque/<id>` | publish-subscribe [`TorqueMsg`] | agent id → world |
+//! | `flock/R/wP/ready` | event, event id = sender id (0 = leader) | agents, leader → world |
+//! | `flock/R/wP/leader/request` | publish-subscribe [`LeaderRequest`] | world → leader |
+//! | `flock/R/wP/leader/wake` | event | world → leader |
+//! | `flock/R/wP/leader/state` | publish-subscribe [`LeaderMsg`] | leader → world |
+//!
+//! The pid in the names keeps a world that replaces a dead one apart from
+//! its predecessor's remains (which the clean-up removes).
 //!
 //! [`NeighbourhoodHeader`]: crate::msg::NeighbourhoodHeader
 //! [`TorqueMsg`]: crate::msg::TorqueMsg

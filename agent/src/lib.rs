@@ -23,6 +23,24 @@ pub struct Options {
     /// (`step,x,y,theta,v,omega`; a step with no neighbour gives one row
     /// with empty fields): what this robot saw.
     pub trace: Option<std::path::PathBuf>,
+    /// Test only: answer wrongly from some step on.
+    pub misbehave: Option<Misbehaviour>,
+}
+
+/// A wrong answer, for testing how the world copes (`agent --misbehave`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Misbehave {
+    /// Non-finite torques.
+    Nan,
+    /// Torques stamped with another step than the one asked.
+    WrongStep,
+}
+
+/// What to answer wrongly, and from which step on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Misbehaviour {
+    pub kind: Misbehave,
+    pub from_step: u64,
 }
 
 /// Why the agent stopped.
@@ -182,7 +200,7 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
             leader_broadcast: (h.has_leader_broadcast != 0).then_some(h.leader_broadcast),
         };
         let tau = torque(&law, &view);
-        let msg = TorqueMsg {
+        let mut msg = TorqueMsg {
             step: h.step,
             sender: opts.id,
             pid: std::process::id(),
@@ -191,6 +209,12 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
             t_receive_ns,
             t_publish_ns: monotonic_ns(),
         };
+        if let Some(m) = opts.misbehave.filter(|m| h.step >= m.from_step) {
+            match m.kind {
+                Misbehave::Nan => msg.tau = [f64::NAN, f64::NAN],
+                Misbehave::WrongStep => msg.step = h.step + 1000,
+            }
+        }
         drop(sample);
         ports
             .torque_pub

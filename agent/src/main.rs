@@ -26,6 +26,21 @@ struct Cli {
     /// Write every neighbour received to this CSV file (what the robot saw).
     #[arg(long)]
     trace: Option<std::path::PathBuf>,
+    /// Test only: send non-finite torques (`nan`) or torques stamped with a
+    /// wrong step (`wrong-step`) …
+    #[arg(long, hide = true, value_parser = parse_misbehave)]
+    misbehave: Option<agent::Misbehave>,
+    /// … from this step on.
+    #[arg(long, hide = true, default_value_t = 0)]
+    misbehave_from: u64,
+}
+
+fn parse_misbehave(s: &str) -> Result<agent::Misbehave, String> {
+    match s {
+        "nan" => Ok(agent::Misbehave::Nan),
+        "wrong-step" => Ok(agent::Misbehave::WrongStep),
+        _ => Err(format!("`{s}`: nan or wrong-step")),
+    }
 }
 
 fn main() {
@@ -43,6 +58,10 @@ fn main() {
         wait_world: Duration::from_secs_f64(cli.wait_world.max(0.0)),
         wait_again: cli.wait,
         trace: cli.trace.clone(),
+        misbehave: cli.misbehave.map(|kind| agent::Misbehaviour {
+            kind,
+            from_step: cli.misbehave_from,
+        }),
     };
     match agent::run(&opts) {
         Ok(agent::Exit::Stopped) | Ok(agent::Exit::Signal) => {}

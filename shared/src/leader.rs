@@ -49,13 +49,20 @@ pub fn advance(b: Body, t: f64, d: f64) -> Body {
     let (s0, c0) = b.theta.sin_cos();
     // axle midpoint A = C − d t̂
     let a0 = [b.p[0] - d * c0, b.p[1] - d * s0];
-    let theta = b.theta + b.omega * t;
+    let phi = b.omega * t;
+    let theta = b.theta + phi;
     let (s1, c1) = theta.sin_cos();
-    let a = if b.omega == 0.0 {
+    let a = if phi == 0.0 {
         [a0[0] + b.v * t * c0, a0[1] + b.v * t * s0]
     } else {
-        let k = b.v / b.omega;
-        [a0[0] + k * (s1 - s0), a0[1] - k * (c1 - c0)]
+        // A moves along the chord of its arc: v t sinc(φ/2) in the
+        // direction θ0 + φ/2. The same as v/ω (sin θ1 − sin θ0,
+        // cos θ0 − cos θ1), without that form's cancellation for small ω
+        // (and its inf · 0 = NaN for a subnormal ω).
+        let half = 0.5 * phi;
+        let chord = b.v * t * (half.sin() / half);
+        let (sm, cm) = (b.theta + half).sin_cos();
+        [a0[0] + chord * cm, a0[1] + chord * sm]
     };
     Body {
         p: [a[0] + d * c1, a[1] + d * s1],
@@ -108,6 +115,23 @@ mod tests {
             );
             assert!((b.p[1] - s.y).abs() < 1e-6);
             assert!((b.theta - s.theta).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn a_tiny_yaw_rate_is_a_straight_line_not_nan() {
+        let b = Body {
+            p: [3.5, 2.5],
+            theta: 0.7,
+            v: 3.0,
+            omega: 0.0,
+        };
+        let straight = advance(b, 2.0, 0.2);
+        for w in [5e-324, 1e-300, 1e-12, -1e-9] {
+            let c = advance(Body { omega: w, ..b }, 2.0, 0.2);
+            assert!(c.p[0].is_finite() && c.p[1].is_finite(), "{w}: {c:?}");
+            assert!((c.p[0] - straight.p[0]).abs() < 1e-6, "{w}: {c:?}");
+            assert!((c.p[1] - straight.p[1]).abs() < 1e-6, "{w}: {c:?}");
         }
     }
 

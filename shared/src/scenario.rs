@@ -273,6 +273,13 @@ pub struct Lattice {
     pub origin: [f64; 2],
 }
 
+/// The most robots a scenario may have.
+pub const MAX_ROBOTS: u32 = 1_000_000;
+
+/// The largest coordinate (and obstacle radius) a scenario may give \[m\]:
+/// far beyond any flock, and far from where squared distances overflow.
+pub const MAX_COORDINATE: f64 = 1e9;
+
 /// A resolved, validated scenario.
 #[derive(Debug, Clone)]
 pub struct Scenario {
@@ -304,11 +311,17 @@ pub enum ScenarioError {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{}:{line}:{column}: {message}", path.display())]
+    /// Not TOML, or not the shape of a scenario (unknown, missing or
+    /// mistyped key).
+    #[error("{}:{line}:{column}: {}{message}", path.display(), key.as_ref().map_or(String::new(), |k| format!("`{k}`: ")))]
     Parse {
         path: PathBuf,
         line: usize,
         column: usize,
+        /// The key path (as [`locate`] reads it) when it can be told:
+        /// always for unknown, missing and mistyped keys; for a syntax error
+        /// the key written on the offending line, if any.
+        key: Option<String>,
         message: String,
     },
     #[error("{}:{}: `{key}`: {message}", path.display(), line.map_or("?".to_string(), |l| l.to_string()))]
@@ -335,11 +348,17 @@ impl Scenario {
     pub fn from_str(text: &str, path: &Path) -> Result<Self, ScenarioError> {
         let file: ScenarioFile = toml::from_str(text).map_err(|e| {
             let (line, column) = e.span().map_or((1, 1), |s| line_col(text, s.start));
+            let message = e
+                .message()
+                .trim()
+                .replace("missing field", "missing key")
+                .replace("unknown field", "unknown key");
             ScenarioError::Parse {
                 path: path.to_owned(),
                 line,
                 column,
-                message: e.message().trim().to_string(),
+                key: error_key(text, e.span(), e.message(), line),
+                message,
             }
         })?;
         let stem = path
@@ -348,7 +367,7 @@ impl Scenario {
             .unwrap_or_else(|| "scenario".into());
         Self::resolve(file, &stem).map_err(|(key, message)| ScenarioError::Invalid {
             path: path.to_owned(),
-            line: locate(text, &key),
+            line: Some(locate(text, &key).unwrap_or_else(|| anchor_line(text, &key))),
             key,
             message,
         })
@@ -452,11 +471,31 @@ impl Scenario {
             }
             ApfKind::Apf2 => {
                 if file.apf.r_t.is_some() || file.apf.q.is_some() {
-                    return bad("apf", "r_t and Q belong to APF-1; APF-2 has none".into());
+                    let k = if file.apf.r_t.is_some() {
+                        "apf.r_t"
+                    } else {
+                        "apf.Q"
+                    };
+                    return bad(k, "r_t and Q belong to APF-1; APF-2 has none".into());
                 }
                 Apf::apf2(r_s, eps, file.apf.bound)
             }
         };
+
+        // robots that touch must sense each other
+        if 2.0 * p.body_radius() >= r_s {
+            return bad(
+                if p.r_b.is_some() {
+                    "robot.r_b"
+                } else {
+                    "robot.L"
+                },
+                format!(
+                    "the body diameter 2 r_b = {} must be below R_s = {r_s}",
+                    2.0 * p.body_radius()
+                ),
+            );
+        }
 
         // robots
         let mut inits: Vec<RobotInit> = file.robots.clone();
@@ -469,6 +508,12 @@ impl Scenario {
             }
             if lat.n == 0 {
                 return bad("lattice.n", "needs at least one robot".into());
+            }
+            if lat.n > MAX_ROBOTS {
+                return bad(
+                    "lattice.n",
+                    format!("at most {MAX_ROBOTS} robots, got {}", lat.n),
+                );
             }
             positive!("lattice.spacing", lat.spacing);
             finite!("lattice.origin", lat.origin[0]);
@@ -491,15 +536,41 @@ impl Scenario {
         if inits.is_empty() {
             return bad("robots", "the scenario has no robot (N = 0)".into());
         }
-        inits.sort_by_key(|r| r.id);
-        for w in inits.windows(2) {
-            if w[0].id == w[1].id {
-                return bad(
-                    &format!("robots[id={}].id", w[0].id),
-                    format!("robot id {} appears twice", w[0].id),
-                );
+        if inits.len() > MAX_ROBOTS as usize {
+            return bad(
+                "robots",
+                format!("at most {MAX_ROBOTS} robots, got {}", inits.len()),
+            );
+        }
+        // the key of what placed robot `id`: its [[robots]] table, or the lattice
+        let placed = |id: u32, field: &str| -> String {
+            match file.lattice {
+                Some(_) if field == "p" && file.random.is_some_and(|r| r.position_jitter > 0.0) => {
+                    "random.position_jitter".into()
+                }
+                Some(_) if field == "p" => "lattice.spacing".into(),
+                Some(_) => "lattice".into(),
+                None => format!("robots[id={id}].{field}"),
+            }
+        };
+        // duplicate ids, in file order: the second table is the one named
+        {
+            let mut seen = std::collections::HashMap::with_capacity(inits.len());
+            for (k, r) in inits.iter().enumerate() {
+                if let Some(first) = seen.insert(r.id, k) {
+                    return bad(
+                        &format!("robots[{k}].id"),
+                        format!(
+                            "robot id {} appears twice ([[robots]] tables {} and {}, counting from 1)",
+                            r.id,
+                            first + 1,
+                            k + 1
+                        ),
+                    );
+                }
             }
         }
+        inits.sort_by_key(|r| r.id);
         if inits[0].id == 0 {
             return bad(
                 &format!("robots[id={}].id", inits[0].id),
@@ -515,13 +586,34 @@ impl Scenario {
                 format!("must be ≥ 0, got {jitter}"),
             );
         }
+        let guard = file.guard;
         let mut initial = Vec::with_capacity(inits.len());
         for r in &inits {
             let key = format!("robots[id={}]", r.id);
-            for c in [r.p[0], r.p[1], r.v, r.omega] {
+            for (f, c) in [("p", r.p[0]), ("p", r.p[1]), ("v", r.v), ("omega", r.omega)] {
                 if !c.is_finite() {
-                    return bad(&key, format!("non-finite initial value {c}"));
+                    return bad(&placed(r.id, f), format!("must be finite, got {c}"));
                 }
+            }
+            if r.v.abs() > guard.max_speed {
+                return bad(
+                    &placed(r.id, "v"),
+                    format!(
+                        "initial speed |v| = {} exceeds the divergence guard's max_speed = {}",
+                        r.v.abs(),
+                        guard.max_speed
+                    ),
+                );
+            }
+            if r.omega.abs() > guard.max_yaw_rate {
+                return bad(
+                    &placed(r.id, "omega"),
+                    format!(
+                        "initial yaw rate |ω| = {} exceeds the divergence guard's max_yaw_rate = {}",
+                        r.omega.abs(),
+                        guard.max_yaw_rate
+                    ),
+                );
             }
             let mut s = RobotState {
                 x: r.p[0],
@@ -539,6 +631,15 @@ impl Scenario {
                     s.x += g.symmetric(jitter);
                     s.y += g.symmetric(jitter);
                 }
+            }
+            if !(s.x.abs() <= MAX_COORDINATE && s.y.abs() <= MAX_COORDINATE) {
+                return bad(
+                    &placed(r.id, "p"),
+                    format!(
+                        "robot {} starts at ({}, {}), beyond ±{MAX_COORDINATE:e} m",
+                        r.id, s.x, s.y
+                    ),
+                );
             }
             if r.theta.is_none() && !random_headings && file.lattice.is_none() {
                 return bad(
@@ -578,12 +679,49 @@ impl Scenario {
             ] {
                 finite!(k, v);
             }
+            if !(l.p[0].abs() <= MAX_COORDINATE && l.p[1].abs() <= MAX_COORDINATE) {
+                return bad("leader.p", format!("beyond ±{MAX_COORDINATE:e} m"));
+            }
+            // the flock follows the leader: a leader beyond the guard's
+            // bounds makes every run diverge
+            if l.v.abs() > guard.max_speed {
+                return bad(
+                    "leader.v",
+                    format!(
+                        "|v| = {} exceeds the divergence guard's max_speed = {}",
+                        l.v.abs(),
+                        guard.max_speed
+                    ),
+                );
+            }
+            if l.omega.abs() > guard.max_yaw_rate {
+                return bad(
+                    "leader.omega",
+                    format!(
+                        "|ω| = {} exceeds the divergence guard's max_yaw_rate = {}",
+                        l.omega.abs(),
+                        guard.max_yaw_rate
+                    ),
+                );
+            }
         }
         for (k, o) in file.obstacles.iter().enumerate() {
             let key = format!("obstacles[{k}]");
             finite!(&format!("{key}.centre"), o.centre[0]);
             finite!(&format!("{key}.centre"), o.centre[1]);
+            if !(o.centre[0].abs() <= MAX_COORDINATE && o.centre[1].abs() <= MAX_COORDINATE) {
+                return bad(
+                    &format!("{key}.centre"),
+                    format!("beyond ±{MAX_COORDINATE:e} m"),
+                );
+            }
             positive!(&format!("{key}.radius"), o.radius);
+            if o.radius > MAX_COORDINATE {
+                return bad(
+                    &format!("{key}.radius"),
+                    format!("beyond {MAX_COORDINATE:e} m, got {}", o.radius),
+                );
+            }
         }
 
         // the initial configuration: no duplicates, no collision, nobody
@@ -600,7 +738,8 @@ impl Scenario {
                 }
             });
             if let Some((i, j, d)) = clash {
-                let (a, b) = (inits[i].id, inits[j].id);
+                // the robot of the higher id is the one named
+                let (a, b) = (inits[i].id.min(inits[j].id), inits[i].id.max(inits[j].id));
                 let what = if d == 0.0 {
                     format!("robots {a} and {b} start at the same position")
                 } else {
@@ -609,14 +748,18 @@ impl Scenario {
                         2.0 * r_b
                     )
                 };
-                return bad(&format!("robots[id={b}].p"), what);
+                return bad(&placed(b, "p"), what);
             }
             for (k, o) in file.obstacles.iter().enumerate() {
                 for (i, q) in pts.iter().enumerate() {
                     let c = o.clearance(*q);
                     if c < r_b {
+                        let key = match file.lattice {
+                            Some(_) => format!("obstacles[{k}].centre"),
+                            None => placed(inits[i].id, "p"),
+                        };
                         return bad(
-                            &format!("robots[id={}].p", inits[i].id),
+                            &key,
                             format!(
                                 "robot {} starts {} obstacle {k} (clearance {c:.3} m < r_b = {r_b})",
                                 inits[i].id,
@@ -695,13 +838,219 @@ impl Scenario {
     }
 }
 
-/// 1-based line and column of a byte offset.
+/// 1-based line and column (in characters) of a byte offset.
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
-    let before = &text[..offset];
-    let line = before.matches('\n').count() + 1;
-    let column = before.rfind('\n').map_or(offset, |p| offset - p - 1) + 1;
+    let bytes = text.as_bytes();
+    let offset = offset.min(bytes.len());
+    let before = &bytes[..offset];
+    let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+    let start = before
+        .iter()
+        .rposition(|&b| b == b'\n')
+        .map_or(0, |p| p + 1);
+    let column = String::from_utf8_lossy(&before[start..]).chars().count() + 1;
     (line, column)
+}
+
+/// The line an error about `key` points at when the key is not in the text
+/// at all (nor any table of its path): what asks for it, else line 1 (the
+/// root table).
+fn anchor_line(text: &str, key: &str) -> usize {
+    let asked_by = match key {
+        // the algorithm is what needs (or refuses) a leader
+        "leader" => "algorithm",
+        "robots" => "lattice",
+        // a body too wide for the sensing radius, with L or r_b defaulted
+        "robot.L" | "robot.r_b" => "network.R_s",
+        _ => "",
+    };
+    locate(text, asked_by).unwrap_or(1)
+}
+
+/// The key path (as [`locate`] reads it) that a TOML error is about:
+/// the missing key within the table the error spans, the unknown or
+/// mistyped key at the error's position, or for a syntax error the key
+/// written on the error's line.
+fn error_key(
+    text: &str,
+    span: Option<std::ops::Range<usize>>,
+    message: &str,
+    line: usize,
+) -> Option<String> {
+    let Ok(doc) = toml_edit::ImDocument::parse(text) else {
+        return syntax_key(text, line);
+    };
+    let span = span?;
+    if let Some(field) = message
+        .strip_prefix("missing field `")
+        .and_then(|r| r.split('`').next())
+    {
+        let table = table_with_span(doc.as_table(), "", &span).unwrap_or_default();
+        return Some(join_key(&table, field));
+    }
+    key_at(doc.as_table(), "", span.start).or_else(|| syntax_key(text, line))
+}
+
+fn join_key(path: &str, name: &str) -> String {
+    if path.is_empty() {
+        name.to_string()
+    } else {
+        format!("{path}.{name}")
+    }
+}
+
+/// How an element of an array of tables is named: by its robot id when it
+/// has a valid one (`robots[id=3]`), else by its index (`obstacles[0]`).
+fn element_key(path: &str, t: &toml_edit::Table, index: usize) -> String {
+    match t
+        .get("id")
+        .and_then(|v| v.as_integer())
+        .filter(|&id| (1..=u32::MAX as i64).contains(&id))
+    {
+        Some(id) => format!("{path}[id={id}]"),
+        None => format!("{path}[{index}]"),
+    }
+}
+
+/// The path of the table (or array element) whose span is exactly `span`.
+fn table_with_span(
+    t: &toml_edit::Table,
+    path: &str,
+    span: &std::ops::Range<usize>,
+) -> Option<String> {
+    use toml_edit::{Item, Value};
+    for (name, item) in t.iter() {
+        let p = join_key(path, name);
+        match item {
+            Item::Table(sub) => {
+                if sub.span().as_ref() == Some(span) {
+                    return Some(p);
+                }
+                if let Some(r) = table_with_span(sub, &p, span) {
+                    return Some(r);
+                }
+            }
+            Item::ArrayOfTables(a) => {
+                for (i, sub) in a.iter().enumerate() {
+                    let pi = element_key(&p, sub, i);
+                    if sub.span().as_ref() == Some(span) {
+                        return Some(pi);
+                    }
+                    if let Some(r) = table_with_span(sub, &pi, span) {
+                        return Some(r);
+                    }
+                }
+            }
+            Item::Value(Value::InlineTable(it)) if it.span().as_ref() == Some(span) => {
+                return Some(p);
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+fn contains(a: Option<usize>, b: Option<usize>, at: usize) -> bool {
+    matches!((a, b), (Some(a), Some(b)) if a <= at && at < b)
+}
+
+/// The deepest key whose `key = value` (or table) holds byte `at`.
+fn key_at(t: &toml_edit::Table, path: &str, at: usize) -> Option<String> {
+    use toml_edit::Item;
+    for (name, item) in t.iter() {
+        let p = join_key(path, name);
+        let ks = t.key(name).and_then(|k| k.span());
+        match item {
+            Item::Value(v) => {
+                let vs = v.span();
+                let from = ks.as_ref().or(vs.as_ref()).map(|s| s.start);
+                let to = vs.as_ref().or(ks.as_ref()).map(|s| s.end);
+                if contains(from, to, at) {
+                    if let toml_edit::Value::InlineTable(it) = v {
+                        return Some(key_at_inline(it, &p, at).unwrap_or(p));
+                    }
+                    return Some(p);
+                }
+            }
+            Item::Table(sub) => {
+                if let Some(r) = key_at(sub, &p, at) {
+                    return Some(r);
+                }
+                let s = sub.span();
+                if contains(s.as_ref().map(|s| s.start), s.as_ref().map(|s| s.end), at)
+                    || contains(ks.as_ref().map(|s| s.start), ks.as_ref().map(|s| s.end), at)
+                {
+                    return Some(p);
+                }
+            }
+            Item::ArrayOfTables(a) => {
+                for (i, sub) in a.iter().enumerate() {
+                    let pi = element_key(&p, sub, i);
+                    if let Some(r) = key_at(sub, &pi, at) {
+                        return Some(r);
+                    }
+                    let s = sub.span();
+                    if contains(s.as_ref().map(|s| s.start), s.as_ref().map(|s| s.end), at) {
+                        return Some(pi);
+                    }
+                }
+            }
+            Item::None => {}
+        }
+    }
+    None
+}
+
+fn key_at_inline(t: &toml_edit::InlineTable, path: &str, at: usize) -> Option<String> {
+    for (name, v) in t.iter() {
+        let p = join_key(path, name);
+        let ks = t.key(name).and_then(|k| k.span());
+        let vs = v.span();
+        let from = ks.as_ref().or(vs.as_ref()).map(|s| s.start);
+        let to = vs.as_ref().or(ks.as_ref()).map(|s| s.end);
+        if contains(from, to, at) {
+            if let toml_edit::Value::InlineTable(it) = v {
+                return Some(key_at_inline(it, &p, at).unwrap_or(p));
+            }
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// For text that is not TOML: the key written on `line` (`key = …`, or a
+/// `[table]` header), with the path of the table above it.
+fn syntax_key(text: &str, line: usize) -> Option<String> {
+    let bare = |k: &str| {
+        !k.is_empty()
+            && k.chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+    };
+    let mut table = String::new();
+    let mut arrays: std::collections::HashMap<String, usize> = Default::default();
+    for (n, l) in text.split('\n').enumerate().take(line) {
+        let l = l.trim();
+        let here = n + 1 == line;
+        if let Some(h) = l.strip_prefix("[[") {
+            let name = h.split("]]").next().unwrap_or("").trim().to_string();
+            let c = arrays.entry(name.clone()).or_insert(0);
+            table = format!("{name}[{c}]");
+            *c += 1;
+            if here {
+                return bare(&name).then_some(table);
+            }
+        } else if let Some(h) = l.strip_prefix('[') {
+            table = h.split(']').next().unwrap_or("").trim().to_string();
+            if here {
+                return bare(&table).then(|| table.clone());
+            }
+        } else if here {
+            let (k, _) = l.split_once('=')?;
+            let k = k.trim();
+            return bare(k).then(|| join_key(&table, k));
+        }
+    }
+    None
 }
 
 /// The line of a key path such as `network.R_s`, `robots[id=3].theta` or

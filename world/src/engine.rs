@@ -377,9 +377,8 @@ impl World {
                     return y[i];
                 }
                 let (s, a, b, c, d) = (&y[i], &k1[i], &k2[i], &k3[i], &k4[i]);
-                let f = |y: f64, a: f64, b: f64, c: f64, d: f64| {
-                    y + w * (a + 2.0 * b + 2.0 * c + d)
-                };
+                let f =
+                    |y: f64, a: f64, b: f64, c: f64, d: f64| y + w * (a + 2.0 * b + 2.0 * c + d);
                 RobotState {
                     x: f(s.x, a.x, b.x, c.x, d.x),
                     y: f(s.y, a.y, b.y, c.y, d.y),
@@ -421,11 +420,9 @@ impl World {
                         NeighbourKind::Leader => {
                             leader.expect("a leader neighbour needs a leader profile")
                         }
-                        NeighbourKind::Beta(k) => sc.obstacles[k as usize].beta_agent(
-                            me,
-                            d,
-                            sc.reading.beta_velocity,
-                        ),
+                        NeighbourKind::Beta(k) => {
+                            sc.obstacles[k as usize].beta_agent(me, d, sc.reading.beta_velocity)
+                        }
                     });
                 }
                 let view = View {

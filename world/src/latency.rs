@@ -32,16 +32,16 @@ pub struct Stats {
     pub max_us: f64,
 }
 
-/// Histogram of durations in nanoseconds (1 µs … 100 s).
+/// Histogram of durations in nanoseconds (1 ns … 100 s).
 #[derive(Debug, Clone)]
 pub struct Hist(Histogram<u64>);
 
 impl Hist {
     pub fn new(sigfig: u8) -> Self {
-        Hist(Histogram::new_with_bounds(1_000, 100_000_000_000, sigfig).expect("valid bounds"))
+        Hist(Histogram::new_with_bounds(1, 100_000_000_000, sigfig).expect("valid bounds"))
     }
     pub fn record_ns(&mut self, ns: u64) {
-        self.0.saturating_record(ns.max(1_000));
+        self.0.saturating_record(ns.max(1));
     }
     pub fn stats(&self) -> Option<Stats> {
         let h = &self.0;
@@ -80,10 +80,14 @@ impl Segments {
         }
     }
     fn record(&mut self, t: &Timestamps) {
-        self.to_agent.record_ns(t.agent_receive.saturating_sub(t.world_publish));
-        self.compute.record_ns(t.agent_publish.saturating_sub(t.agent_receive));
-        self.to_world.record_ns(t.world_receive.saturating_sub(t.agent_publish));
-        self.round_trip.record_ns(t.world_receive.saturating_sub(t.world_publish));
+        self.to_agent
+            .record_ns(t.agent_receive.saturating_sub(t.world_publish));
+        self.compute
+            .record_ns(t.agent_publish.saturating_sub(t.agent_receive));
+        self.to_world
+            .record_ns(t.world_receive.saturating_sub(t.agent_publish));
+        self.round_trip
+            .record_ns(t.world_receive.saturating_sub(t.world_publish));
     }
     fn stats(&self) -> BTreeMap<&'static str, Stats> {
         [
@@ -175,7 +179,8 @@ impl LatencyRecorder {
     pub fn exchange(&mut self, a: usize, t: Timestamps) {
         self.run.record(&t);
         self.per_agent[a].1.record(&t);
-        self.step_rt.push(t.world_receive.saturating_sub(t.world_publish));
+        self.step_rt
+            .push(t.world_receive.saturating_sub(t.world_publish));
         let seg = [
             t.agent_receive.saturating_sub(t.world_publish),
             t.agent_publish.saturating_sub(t.agent_receive),

@@ -11,6 +11,7 @@ pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod sweep;
 
 pub use engine::World;
 pub use run::{run, Controllers, InProcess};

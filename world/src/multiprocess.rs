@@ -552,6 +552,7 @@ impl Controllers for MultiProcess {
             .iter()
             .filter(|ag| ag.alive && w.active[ag.robot])
             .count();
+        let lockstep = self.opts.timing == Timing::Lockstep;
         let mut last_progress = Instant::now();
         let step_began = Instant::now();
         let mut signalled = std::mem::take(&mut self.signalled);
@@ -599,6 +600,12 @@ impl Controllers for MultiProcess {
                         // a hello: nothing to apply
                     } else if m.step != k {
                         rejected.push(format!("torque for step {}, not {k}", m.step));
+                        // a torque for a future step is this step's (bad)
+                        // answer: lockstep need not wait for another one. A
+                        // late one for an earlier step is followed by the real one.
+                        if lockstep && m.step > k && fresh.is_none() {
+                            fresh = Some(None);
+                        }
                     } else if !(m.tau[0].is_finite() && m.tau[1].is_finite()) {
                         // an answer for this step, but not one to apply
                         rejected.push(format!("non-finite torque {:?}", m.tau));

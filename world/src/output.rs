@@ -1,8 +1,22 @@
 //! The files of a run: `trajectory.csv` (or `trajectory.bin`), `leader.csv`,
 //! `metrics.csv` and `summary.json`.
 //!
-//! Rows are buffered per block and written to the file only at step
-//! boundaries, so a killed world leaves files that end with a whole step.
+//! Output that survives a crash or a kill of the world:
+//! - rows are gathered in memory and written to the file only at step
+//!   boundaries, in blocks: when 64 KiB are gathered or 100 ms of wall time
+//!   have passed since the last write, so a kill loses at most about the
+//!   last 100 ms (and every file of a run is written at the same step);
+//! - a block goes out in `write()` calls that each end at a step boundary
+//!   and stay within one 4 KiB page of the file when they can. This matters
+//!   because a SIGKILL can cut a single large `write()` short, and the
+//!   kernel cuts it exactly at a page boundary (it checks for a fatal signal
+//!   before copying each page): a call that does not cross a page boundary
+//!   is written whole or not at all. Only a step that straddles a page
+//!   boundary is written by a call that crosses one (a step longer than a
+//!   page is cut at its rows), so a half-written last row needs a kill to
+//!   land within the fraction of a microsecond between two page copies of
+//!   that one call;
+//! - `summary.json` is written at the end, atomically (renamed into place).
 
 use crate::engine::World;
 use crate::observe::{StepMetrics, Summary};
@@ -11,44 +25,157 @@ use flock::model::Torque;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
 use std::io::{self, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 /// Bytes gathered before a block is written out.
 const BLOCK: usize = 64 * 1024;
 
-/// A file written in whole blocks at step boundaries. Cloning gives another
-/// handle on the same buffer (one for the csv writer, one to commit).
+/// Wall time after which gathered bytes are written out at the next step
+/// boundary even if the block is not full.
+pub const COMMIT_EVERY: Duration = Duration::from_millis(100);
+
+/// The page size the kernel cuts an interrupted `write()` at (4 KiB, or a
+/// multiple of it: staying within 4 KiB is safe for larger pages too).
+const PAGE: u64 = 4096;
+
+struct Inner {
+    file: File,
+    /// Bytes gathered, not yet written.
+    buf: Vec<u8>,
+    /// Step boundaries within `buf` (ascending).
+    marks: Vec<usize>,
+    /// Whether the records are newline-terminated rows (CSV), so that a step
+    /// longer than a page can be cut at its rows.
+    rows: bool,
+    /// Bytes written to the file so far (its length).
+    pos: u64,
+    last_write: Instant,
+}
+
+/// A file written in whole steps, in blocks (see the module's notes).
+/// Cloning gives another handle on the same buffer (one for the csv writer,
+/// one to commit).
 #[derive(Clone)]
 pub struct BlockFile {
-    inner: std::rc::Rc<std::cell::RefCell<(File, Vec<u8>)>>,
+    inner: std::rc::Rc<std::cell::RefCell<Inner>>,
 }
 
 impl BlockFile {
     pub fn create(path: &Path) -> Result<Self> {
+        Self::create_with(path, false)
+    }
+
+    fn create_with(path: &Path, rows: bool) -> Result<Self> {
         let file =
             File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         Ok(Self {
-            inner: std::rc::Rc::new(std::cell::RefCell::new((
+            inner: std::rc::Rc::new(std::cell::RefCell::new(Inner {
                 file,
-                Vec::with_capacity(2 * BLOCK),
-            ))),
+                buf: Vec::with_capacity(2 * BLOCK),
+                marks: Vec::new(),
+                rows,
+                pos: 0,
+                last_write: Instant::now(),
+            })),
         })
     }
-    /// Writes the gathered bytes out if there are enough (or `force`).
-    pub fn commit(&self, force: bool) -> io::Result<()> {
+
+    /// Marks the end of a step in the gathered bytes: a write ends there.
+    pub fn mark(&self) {
         let mut g = self.inner.borrow_mut();
-        let (file, buf) = &mut *g;
-        if !buf.is_empty() && (force || buf.len() >= BLOCK) {
-            file.write_all(buf)?;
-            buf.clear();
+        let n = g.buf.len();
+        if n > 0 && g.marks.last() != Some(&n) {
+            g.marks.push(n);
+        }
+    }
+
+    /// Whether the gathered bytes should go out now: a full block, or the
+    /// last write is [`COMMIT_EVERY`] old.
+    pub fn due(&self) -> bool {
+        let g = self.inner.borrow();
+        g.buf.len() >= BLOCK || (!g.buf.is_empty() && g.last_write.elapsed() >= COMMIT_EVERY)
+    }
+
+    /// Writes every gathered byte out (the end of the buffer must be a step
+    /// boundary).
+    pub fn write_out(&self) -> io::Result<()> {
+        self.mark();
+        let mut g = self.inner.borrow_mut();
+        let Inner {
+            file,
+            buf,
+            marks,
+            rows,
+            pos,
+            last_write,
+        } = &mut *g;
+        for seg in segments(*pos, buf, marks, *rows) {
+            file.write_all(&buf[seg.clone()])?;
+            *pos += seg.len() as u64;
+        }
+        buf.clear();
+        marks.clear();
+        *last_write = Instant::now();
+        Ok(())
+    }
+
+    /// At a step boundary: writes the gathered bytes out if they are due
+    /// ([`BlockFile::due`]), or if `force`.
+    pub fn commit(&self, force: bool) -> io::Result<()> {
+        self.mark();
+        if (force && !self.inner.borrow().buf.is_empty()) || self.due() {
+            self.write_out()?;
         }
         Ok(())
     }
 }
 
+/// How the bytes `buf`, about to be appended at file offset `pos`, are cut
+/// into `write()` calls (see the module's notes): each call ends at a step
+/// mark and stays within one page when it can; a step that straddles a page
+/// boundary is one call, unless it is longer than a page, which is then cut
+/// at its rows (`rows`), a straddling row being one call.
+fn segments(pos: u64, buf: &[u8], marks: &[usize], rows: bool) -> Vec<Range<usize>> {
+    let len = buf.len();
+    let mut out = Vec::new();
+    let mut start = 0usize;
+    while start < len {
+        let page_end = start + (PAGE - (pos + start as u64) % PAGE) as usize;
+        if len <= page_end {
+            out.push(start..len);
+            break;
+        }
+        // marks after `start`: the first one past the page boundary ends
+        // the step that straddles it
+        let after = marks.partition_point(|&m| m <= start);
+        let within = marks.partition_point(|&m| m <= page_end);
+        let end = if within > after {
+            // the last step that ends within this page
+            marks[within - 1]
+        } else {
+            let step_end = marks.get(within).copied().unwrap_or(len);
+            if step_end - start <= PAGE as usize || !rows {
+                step_end
+            } else if let Some(r) = buf[start..page_end].iter().rposition(|&b| b == b'\n') {
+                start + r + 1
+            } else {
+                buf[page_end..step_end]
+                    .iter()
+                    .position(|&b| b == b'\n')
+                    .map_or(step_end, |r| page_end + r + 1)
+            }
+        };
+        out.push(start..end);
+        start = end;
+    }
+    out
+}
+
 impl Write for BlockFile {
     fn write(&mut self, b: &[u8]) -> io::Result<usize> {
-        self.inner.borrow_mut().1.extend_from_slice(b);
+        self.inner.borrow_mut().buf.extend_from_slice(b);
         Ok(b.len())
     }
     fn flush(&mut self) -> io::Result<()> {
@@ -67,16 +194,23 @@ impl CsvOut {
         self.w.serialize(row)
     }
 
-    /// Writes the gathered rows out at a step boundary (when there are
-    /// enough, or `force`).
+    /// At a step boundary: writes the gathered rows out if they are due
+    /// (a full block, or [`COMMIT_EVERY`] since the last write), or `force`.
     pub fn commit(&mut self, force: bool) -> io::Result<()> {
         commit(self, force)
     }
+
+    /// Marks a step boundary (the rows so far are a whole step).
+    fn end_step(&mut self) -> io::Result<()> {
+        self.w.flush()?;
+        self.file.mark();
+        Ok(())
+    }
 }
 
-/// A CSV file written in whole blocks at step boundaries.
+/// A CSV file written in whole steps, in blocks.
 pub fn csv_out(path: &Path) -> Result<CsvOut> {
-    let file = BlockFile::create(path)?;
+    let file = BlockFile::create_with(path, true)?;
     Ok(CsvOut {
         w: csv::WriterBuilder::new().from_writer(file.clone()),
         file,
@@ -343,18 +477,37 @@ impl RunOutput {
         Ok(())
     }
 
+    /// At the end of a step: every file marks it; when any file is due (or
+    /// `force`) they are all written out, so that after a kill every file
+    /// ends at the same step (but for a kill during these few writes).
     fn commit(&mut self, force: bool) -> io::Result<()> {
+        let mut files: Vec<BlockFile> = Vec::with_capacity(4);
         if let Some(e) = &mut self.events {
-            commit(e, force)?;
+            e.end_step()?;
+            files.push(e.file.clone());
         }
         match &mut self.traj {
-            Trajectory::Csv(c) => commit(c, force)?,
-            Trajectory::Bin(f) => f.commit(force)?,
+            Trajectory::Csv(c) => {
+                c.end_step()?;
+                files.push(c.file.clone());
+            }
+            Trajectory::Bin(f) => {
+                f.mark();
+                files.push(f.clone());
+            }
         }
         if let Some(l) = &mut self.leader {
-            commit(l, force)?;
+            l.end_step()?;
+            files.push(l.file.clone());
         }
-        commit(&mut self.metrics, force)
+        self.metrics.end_step()?;
+        files.push(self.metrics.file.clone());
+        if force || files.iter().any(BlockFile::due) {
+            for f in &files {
+                f.write_out()?;
+            }
+        }
+        Ok(())
     }
 
     /// Writes what is left and the summary.
@@ -418,4 +571,135 @@ pub fn export_csv(dir: &Path) -> Result<PathBuf> {
     }
     commit(&mut c, true)?;
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Steps of rows, as bytes, with the step marks.
+    fn steps_of(rows: &[Vec<usize>]) -> (Vec<u8>, Vec<usize>) {
+        let mut buf = Vec::new();
+        let mut marks = Vec::new();
+        for step in rows {
+            for &len in step {
+                buf.extend(std::iter::repeat_n(b'x', len.max(1) - 1));
+                buf.push(b'\n');
+            }
+            marks.push(buf.len());
+        }
+        (buf, marks)
+    }
+
+    fn page(pos: u64, at: usize) -> u64 {
+        (pos + at as u64) / PAGE
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 400, failure_persistence: None, ..ProptestConfig::default() })]
+
+        /// Every write ends at a step (or, in a step longer than a page, at
+        /// a row) and crosses no page boundary unless it is one straddling
+        /// step no longer than a page, or one row.
+        #[test]
+        fn writes_end_at_steps_and_stay_within_pages(
+            pos in 0u64..20_000,
+            rows in proptest::collection::vec(proptest::collection::vec(1usize..300, 1..40), 1..60),
+        ) {
+            let (buf, marks) = steps_of(&rows);
+            let segs = segments(pos, &buf, &marks, true);
+            let mut at = 0;
+            for s in &segs {
+                prop_assert_eq!(s.start, at);
+                prop_assert!(s.end > s.start);
+                at = s.end;
+                let step_end = marks.binary_search(&s.end).is_ok();
+                let row_end = buf[s.end - 1] == b'\n';
+                prop_assert!(step_end || row_end);
+                // the step this write belongs to
+                let k = marks.partition_point(|&m| m <= s.start);
+                let step_start = if k == 0 { 0 } else { marks[k - 1] };
+                let long_step = marks[k] - step_start > PAGE as usize;
+                if !long_step {
+                    prop_assert!(step_end, "a short step is written whole: {s:?}");
+                }
+                if page(pos, s.start) != page(pos, s.end - 1) {
+                    let one_step = !marks.iter().any(|&m| m > s.start && m < s.end)
+                        && s.len() <= PAGE as usize;
+                    let one_row = !buf[s.start..s.end - 1].contains(&b'\n');
+                    prop_assert!(one_step || one_row, "{s:?} crosses a page");
+                }
+            }
+            prop_assert_eq!(at, buf.len());
+        }
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("flock-output-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn a_block_goes_out_when_full_or_after_100_ms() {
+        let d = tmp("timer");
+        let p = d.join("f.csv");
+        let t = Instant::now();
+        let mut c = csv_out(&p).unwrap();
+        c.serialize(("a", 1)).unwrap();
+        c.commit(false).unwrap();
+        if t.elapsed() < COMMIT_EVERY {
+            assert_eq!(std::fs::metadata(&p).unwrap().len(), 0, "written too early");
+        }
+        std::thread::sleep(COMMIT_EVERY + Duration::from_millis(20));
+        c.serialize(("b", 2)).unwrap();
+        c.commit(false).unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,1\nb,2\n");
+        // a full block goes out at once
+        for k in 0..10_000 {
+            c.serialize(("c", k)).unwrap();
+        }
+        c.commit(false).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.ends_with("c,9999\n"), "{}", text.len());
+        std::fs::remove_dir_all(d).ok();
+    }
+
+    #[test]
+    fn every_file_of_a_run_is_written_at_the_same_step() {
+        let d = tmp("sync");
+        let sc = flock::Scenario::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch7.toml"),
+        )
+        .unwrap();
+        let w = World::new(sc);
+        let mut o = RunOutput::create(&d, &w, LogOptions::default()).unwrap();
+        let mut w = w;
+        let mut obs = crate::observe::Observer::new(&w, "test");
+        let torques = vec![[0.0, 0.0]; w.n()];
+        let mut last = (0, 0, 0);
+        for _ in 0..300 {
+            w.sense(|_, _, _| {});
+            let m = obs.observe(&w);
+            o.step(&w, &torques, &m).unwrap();
+            w.integrate(&torques).unwrap();
+            let count = |f: &str| std::fs::read_to_string(d.join(f)).unwrap().lines().count();
+            let now = (
+                count("trajectory.csv"),
+                count("metrics.csv"),
+                count("leader.csv"),
+            );
+            if now != last {
+                // whole steps, the same number in every file
+                let steps = now.1.saturating_sub(1);
+                assert_eq!(now.0.saturating_sub(1), 10 * steps);
+                assert_eq!(now.2.saturating_sub(1), steps);
+                last = now;
+            }
+        }
+        assert!(last.1 > 1, "nothing was written in 300 steps");
+        std::fs::remove_dir_all(d).ok();
+    }
 }

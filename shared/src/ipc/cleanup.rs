@@ -93,6 +93,18 @@ pub fn clean_run(run: &RunName) -> Vec<String> {
         .into_iter()
         .map(|n| format!("cleaned dead node {n}"))
         .collect();
+    // a killed world cannot remove its registry entry
+    if let Ok(Some(rec)) = super::registry::read(run) {
+        if !rec.is_alive() {
+            let dir = super::registry::run_dir(run);
+            let _ = std::fs::remove_file(dir.join("world.json"));
+            let _ = std::fs::remove_dir(&dir);
+            done.push(format!(
+                "removed the registry entry of dead world pid {}",
+                rec.pid
+            ));
+        }
+    }
     if !live_nodes(run).is_empty() {
         return done;
     }

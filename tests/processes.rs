@@ -331,13 +331,24 @@ fn a_second_agent_with_a_live_id_is_refused() {
         .wait("world", Duration::from_secs(20))
         .is_some_and(|s| s.success()));
     assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
-    // the refused agents did not disturb the run
+    // the refused agents did not disturb the run, and the world counted and
+    // logged both refusals
     let s = summary(&out);
     assert_eq!(s["processes"]["deadline_misses"], 0);
+    let ev = s["events"].as_object().unwrap();
+    assert_eq!(ev.len(), 1, "{ev:?}");
+    assert_eq!(s["events"]["claim_refused"], 2);
+    assert_eq!(s["processes"]["refused_claims"], 2);
+    let log = std::fs::read_to_string(out.join("events.csv")).unwrap();
     assert!(
-        s["events"].as_object().unwrap().is_empty(),
-        "{}",
-        s["events"]
+        log.lines()
+            .any(|l| l.contains(",claim_refused,3,a live agent")),
+        "{log}"
+    );
+    assert!(
+        log.lines()
+            .any(|l| l.contains(",claim_refused,77,no robot")),
+        "{log}"
     );
     assert_left_nothing(&run);
 }

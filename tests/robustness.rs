@@ -209,12 +209,14 @@ fn a_world_killed_mid_run_leaves_whole_parseable_files() {
         Duration::from_millis(150),
         &trace,
     );
-    // every file parses, whole rows; no summary (the world had no chance)
+    // every file parses, whole rows; the summary is the last one written
+    // while the run went (it says the run did not complete)
     let files = every_csv_parses(&out);
     for f in ["events.csv", "leader.csv", "metrics.csv", "trajectory.csv"] {
         assert!(files.iter().any(|n| n == f), "{f} missing: {files:?}");
     }
-    assert!(!out.join("summary.json").exists());
+    let s = summary(&out);
+    assert_eq!(s["completed"], false);
     let ids: Vec<u32> = (1..=10).collect();
     let k = whole_steps(&out, &ids);
     eprintln!("lockstep: logged steps 0…{k}, the world had sent step {sent}");

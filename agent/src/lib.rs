@@ -76,6 +76,12 @@ pub fn run(opts: &Options) -> Result<Exit, IpcError> {
         // services carry its pid) and says whether this build can talk to it
         let world = registry::wait_for_world(&opts.run, opts.wait_world, &signal::requested)?;
         if !world.robots.contains(&opts.id) {
+            flock::ipc::ports::report_refusal(
+                &opts.run,
+                world.pid,
+                opts.id,
+                flock::msg::refusal::UNKNOWN_ID,
+            );
             return Err(IpcError::Refused(format!(
                 "robot {} is not part of run `{}` (its robots: {})",
                 opts.id,
@@ -141,10 +147,12 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
         if signal::requested() {
             return Ok(Exit::Signal);
         }
-        ports
-            .wake_listener
-            .timed_wait(|_| {}, Duration::from_millis(100))
-            .map_err(iox("waiting for a neighbourhood"))?;
+        flock::ipc::ports::wait_events(
+            &ports.wake_listener,
+            Duration::from_millis(100),
+            |_| {},
+            "waiting for a neighbourhood",
+        )?;
         // only the newest neighbourhood matters
         let mut newest = None;
         while let Some(s) = ports

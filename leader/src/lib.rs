@@ -70,10 +70,12 @@ fn serve(ports: &LeaderPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ip
         if signal::requested() {
             return Ok(Exit::Signal);
         }
-        ports
-            .wake_listener
-            .timed_wait(|_| {}, Duration::from_millis(100))
-            .map_err(iox("waiting for a request"))?;
+        flock::ipc::ports::wait_events(
+            &ports.wake_listener,
+            Duration::from_millis(100),
+            |_| {},
+            "waiting for a request",
+        )?;
         let mut newest = None;
         while let Some(s) = ports
             .request_sub

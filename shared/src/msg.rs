@@ -260,6 +260,29 @@ pub struct LeaderMsg {
     pub t_publish_ns: u64,
 }
 
+/// A process that was refused tells the world so (agent → world), so that
+/// the refusal is counted and logged where the run is.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::RefusalMsg::v1")]
+#[repr(C)]
+pub struct RefusalMsg {
+    /// The robot id it claimed.
+    pub id: u32,
+    pub pid: u32,
+    /// [`refusal`].
+    pub reason: u32,
+    pub _pad: u32,
+    pub t_publish_ns: u64,
+}
+
+/// Why a process was refused.
+pub mod refusal {
+    /// The run has no robot with that id.
+    pub const UNKNOWN_ID: u32 = 1;
+    /// A live agent already controls that robot.
+    pub const ID_TAKEN: u32 = 2;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

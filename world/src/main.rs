@@ -341,7 +341,11 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
         Some(r) => RunName::new(r)?,
         None => RunName::from_scenario_name(&scenario.name),
     };
-    output::prepare_dir(&a.out, a.force)?;
+    if let Err(e) = output::prepare_dir(&a.out, a.force) {
+        // bad input too: nothing has run
+        eprintln!("error: {e:#}");
+        return Ok(2);
+    }
     // keep the scenario beside its results (the plots read it)
     std::fs::copy(&a.scenario, a.out.join("scenario.toml"))
         .with_context(|| format!("cannot copy the scenario into {}", a.out.display()))?;

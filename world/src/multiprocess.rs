@@ -113,6 +113,8 @@ pub struct MultiProcess {
     leader_misses: u64,
     /// Torques refused: for another step (late ones included) or not finite.
     rejected_torques: u64,
+    /// Processes refused (unknown id, id taken) that reported it.
+    refused_claims: u64,
     /// Last time the expensive node listing ran.
     last_full_check: Instant,
     /// A background clean-up of dead nodes' shared memory.
@@ -247,6 +249,7 @@ impl MultiProcess {
             leader_pid: None,
             leader_misses: 0,
             rejected_torques: 0,
+            refused_claims: 0,
             last_full_check: Instant::now(),
             cleaner: None,
             startup: t.elapsed(),
@@ -461,6 +464,22 @@ impl Controllers for MultiProcess {
             }
         }
         self.take_back(w)?;
+        let mut refused = Vec::new();
+        self.ports.drain_refusals(|r| refused.push(r))?;
+        for r in refused {
+            let why = match r.reason {
+                flock::msg::refusal::UNKNOWN_ID => "no robot of the run has this id",
+                flock::msg::refusal::ID_TAKEN => "a live agent already controls this robot",
+                _ => "refused",
+            };
+            self.refused_claims += 1;
+            self.event(
+                w,
+                "claim_refused",
+                Some(r.id),
+                format!("{why} (pid {})", r.pid),
+            );
+        }
         if self.ports.leader.is_none() {
             return Ok(None);
         }
@@ -776,6 +795,7 @@ impl Controllers for MultiProcess {
                 .map(|a| (a.id, a.misses))
                 .collect(),
             rejected_torques: self.rejected_torques,
+            refused_claims: self.refused_claims,
             late_step_starts: self.late_starts,
             max_late_streak: self.max_late_streak,
             max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,

@@ -95,6 +95,9 @@ pub struct ProcessReport {
     /// the current one (late ones included) or not finite. The robot kept
     /// its previous torque.
     pub rejected_torques: u64,
+    /// Processes that claimed a robot and were refused (`claim_refused`):
+    /// an id the run does not have, or one a live agent controls.
+    pub refused_claims: u64,
     /// Steps that began more than one period after their absolute time.
     pub late_step_starts: u64,
     /// The longest run of such steps in a row.

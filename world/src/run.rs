@@ -98,6 +98,9 @@ impl Outcome {
     }
 }
 
+/// How often `summary.json` is rewritten while a run goes.
+const SUMMARY_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// Runs the world to its end (or its divergence, or `stop`).
 pub fn run(
     mut world: World,
@@ -111,6 +114,7 @@ pub fn run(
     let mut obs = Observer::new(&world, mode);
     let mut torques: Vec<Torque> = vec![[0.0, 0.0]; world.n()];
     let collision_distance = 2.0 * world.scenario.params.body_radius();
+    let mut last_summary: Option<Instant> = None;
     let result = (|| -> Result<()> {
         loop {
             if let Some(l) = ctl.begin_step(&world)? {
@@ -131,6 +135,12 @@ pub fn run(
             }
             let m = obs.observe(&world);
             out.step(&world, &torques, &m)?;
+            if last_summary.is_none_or(|t: Instant| t.elapsed() >= SUMMARY_EVERY) {
+                // a run killed now still leaves a summary of what it did
+                obs.summary.wall_seconds = start.elapsed().as_secs_f64();
+                crate::output::write_summary(&out.dir, &obs.summary)?;
+                last_summary = Some(Instant::now());
+            }
             progress.step(&world);
             if world.finished() {
                 ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;

@@ -4,7 +4,9 @@ use super::cleanup::cleanup_dead_nodes;
 use super::config::{node, RunName};
 use super::{iox, IpcError};
 use crate::body::Body;
-use crate::msg::{LeaderMsg, LeaderRequest, NeighbourhoodHeader, TorqueMsg, LEADER_ID};
+use crate::msg::{
+    monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, LEADER_ID,
+};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -22,6 +24,10 @@ pub type TorqueService = publish_subscribe::PortFactory<ipc::Service, TorqueMsg,
 pub type LeaderRequestService = publish_subscribe::PortFactory<ipc::Service, LeaderRequest, ()>;
 pub type LeaderStateService = publish_subscribe::PortFactory<ipc::Service, LeaderMsg, ()>;
 pub type EventService = event::PortFactory<ipc::Service>;
+pub type RefusalService = publish_subscribe::PortFactory<ipc::Service, RefusalMsg, ()>;
+
+/// How many refused processes may report at once.
+const REFUSERS: usize = 16;
 
 /// Ports per endpoint leave room for a restarted process while its dead
 /// predecessor has not been cleaned up yet.
@@ -161,6 +167,8 @@ pub struct WorldPorts {
     pub leader: Option<LeaderLink>,
     /// Event id that the ready service sends when a dead notifier is cleaned up.
     pub dead_event: usize,
+    pub refusals: RefusalService,
+    pub refusals_sub: Subscriber<ipc::Service, RefusalMsg, ()>,
     pub node: Node<ipc::Service>,
 }
 
@@ -212,6 +220,30 @@ impl WorldPorts {
         } else {
             None
         };
+        let rf_name = run.world_service(pid, "refused");
+        let refusals = create_with_retry(
+            &node,
+            run,
+            &rf_name,
+            MessagingPattern::PublishSubscribe,
+            || {
+                node.service_builder(&sname(&rf_name).map_err(|e| e.to_string())?)
+                    .publish_subscribe::<RefusalMsg>()
+                    .max_publishers(REFUSERS)
+                    .max_subscribers(SPARE)
+                    .max_nodes(REFUSERS + SPARE)
+                    .subscriber_max_buffer_size(REFUSERS)
+                    .history_size(0)
+                    .enable_safe_overflow(true)
+                    .create()
+                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
+            },
+            |e| e.contains("AlreadyExists"),
+        )?;
+        let refusals_sub = refusals
+            .subscriber_builder()
+            .create()
+            .map_err(iox("refusal subscriber"))?;
         Ok(WorldPorts {
             run: run.clone(),
             ready,
@@ -219,8 +251,22 @@ impl WorldPorts {
             agents,
             leader,
             dead_event,
+            refusals,
+            refusals_sub,
             node,
         })
+    }
+
+    /// Refusals reported since the last call.
+    pub fn drain_refusals(&self, mut f: impl FnMut(RefusalMsg)) -> Result<(), IpcError> {
+        while let Some(s) = self
+            .refusals_sub
+            .receive()
+            .map_err(iox("receiving a refusal"))?
+        {
+            f(*s.payload());
+        }
+        Ok(())
     }
 
     fn agent_link(
@@ -336,11 +382,14 @@ impl WorldPorts {
     }
 
     /// Waits up to `timeout` for ready events; calls `f(sender id)` for each.
+    /// A signal ends the wait early (the caller looks at its stop flag).
     pub fn wait_ready(&self, timeout: Duration, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
-        self.ready_listener
-            .timed_wait(|a| f(a.id.as_value()), timeout)
-            .map_err(iox("waiting for torques"))?;
-        Ok(())
+        wait_events(
+            &self.ready_listener,
+            timeout,
+            |id| f(id),
+            "waiting for torques",
+        )
     }
 
     /// Takes whatever is pending without waiting.
@@ -393,6 +442,21 @@ impl WorldPorts {
 
     pub fn leader_present(&self) -> bool {
         self.leader.as_ref().is_none_or(|l| l.present())
+    }
+}
+
+/// `timed_wait` on a listener, where a signal (EINTR) is just an early
+/// return: the processes check their stop flag after every wait.
+pub fn wait_events(
+    listener: &Listener<ipc::Service>,
+    timeout: Duration,
+    mut f: impl FnMut(usize),
+    what: &str,
+) -> Result<(), IpcError> {
+    match listener.timed_wait(|a| f(a.id.as_value()), timeout) {
+        Ok(_) => Ok(()),
+        Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
+        Err(e) => Err(iox(what)(e)),
     }
 }
 
@@ -577,11 +641,15 @@ impl AgentPorts {
             Err(_) => {
                 // a dead predecessor may still hold the slot: clean up, retry once
                 cleanup_dead_nodes(run);
-                torque.publisher_builder().create().map_err(|_| {
-                    IpcError::Refused(format!(
-                        "robot {id} of run `{run}` already has a live agent; stop it first (or use another id)"
-                    ))
-                })?
+                match torque.publisher_builder().create() {
+                    Ok(p) => p,
+                    Err(_) => {
+                        report_refusal(run, world_pid, id, crate::msg::refusal::ID_TAKEN);
+                        return Err(IpcError::Refused(format!(
+                            "robot {id} of run `{run}` already has a live agent; stop it first (or use another id)"
+                        )));
+                    }
+                }
             }
         };
         Ok(AgentPorts {
@@ -593,6 +661,38 @@ impl AgentPorts {
             torque,
             node,
         })
+    }
+}
+
+/// Tells the world of `world_pid` that a process claiming robot `id` was
+/// refused (best effort: a world that is gone or full hears nothing).
+pub fn report_refusal(run: &RunName, world_pid: u32, id: u32, reason: u32) {
+    let Ok(node) = node(run, &format!("refused-{id}")) else {
+        return;
+    };
+    let Ok(name) = sname(&run.world_service(world_pid, "refused")) else {
+        return;
+    };
+    let Ok(svc) = node
+        .service_builder(&name)
+        .publish_subscribe::<RefusalMsg>()
+        .open()
+    else {
+        return;
+    };
+    if let Ok(p) = svc.publisher_builder().create() {
+        let sent = p.send_copy(RefusalMsg {
+            id,
+            pid: std::process::id(),
+            reason,
+            _pad: 0,
+            t_publish_ns: monotonic_ns(),
+        });
+        if matches!(sent, Ok(n) if n > 0) {
+            // the sample lives in this publisher's memory: give the world,
+            // which reads refusals every step, the time to take it
+            std::thread::sleep(Duration::from_millis(300));
+        }
     }
 }
 

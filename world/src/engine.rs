@@ -260,19 +260,33 @@ impl World {
         let sc = &self.scenario;
         let h = sc.step;
         let next: Vec<RobotState> = match sc.reading.sampling {
-            Sampling::Zoh => self
-                .robots
-                .iter()
-                .zip(torques)
-                .zip(&self.active)
-                .map(|((s, &tau), &a)| {
+            Sampling::Zoh => {
+                let one = |((s, &tau), &a): ((&RobotState, &Torque), &bool)| {
                     if a {
                         rk4_step(s, tau, h, &sc.params)
                     } else {
                         *s
                     }
-                })
-                .collect(),
+                };
+                // each robot's step is independent: big flocks use every core
+                // (the same bits either way)
+                if self.robots.len() >= crate::run::PARALLEL_FROM {
+                    use rayon::prelude::*;
+                    self.robots
+                        .par_iter()
+                        .zip(torques)
+                        .zip(&self.active)
+                        .map(one)
+                        .collect()
+                } else {
+                    self.robots
+                        .iter()
+                        .zip(torques)
+                        .zip(&self.active)
+                        .map(one)
+                        .collect()
+                }
+            }
             Sampling::Continuous => self.continuous_step(torques),
         };
         let t = sc.time(self.k + 1);

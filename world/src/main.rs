@@ -337,6 +337,13 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
             return Ok(2);
         }
     }
+    if a.mode.is_some() && scenario.reading.sampling == flock::scenario::Sampling::Continuous {
+        eprintln!(
+            "error: {}: reading.sampling = \"continuous\" works in the in-process engine only (--in-process); multi-process runs hold each torque over the step (zoh)",
+            a.scenario.display()
+        );
+        return Ok(2);
+    }
     let run_name = match &a.run {
         Some(r) => RunName::new(r)?,
         None => RunName::from_scenario_name(&scenario.name),

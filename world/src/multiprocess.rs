@@ -156,6 +156,12 @@ impl MultiProcess {
     /// and waits until every agent and the leader are there.
     pub fn start(w: &World, opts: Options, stop: &dyn Fn() -> bool) -> Result<Self> {
         let sc = &w.scenario;
+        if sc.reading.sampling != flock::scenario::Sampling::Zoh {
+            bail!(
+                "reading.sampling = \"continuous\" re-evaluates the control law in every RK4 stage, \
+                 which only the in-process engine can do; run it with --in-process, or use sampling = \"zoh\""
+            );
+        }
         match flock::ipc::config::raise_nofile_limit() {
             Ok((_, after)) if (after as usize) < 16 * sc.n() + 64 => eprintln!(
                 "warning: only {after} open files allowed; {} agents need about {}",

@@ -53,8 +53,11 @@ pub struct SweepArgs {
     #[arg(long = "set", value_name = "KEY=V1,V2,…")]
     pub sets: Vec<String>,
     /// Readings to compare, comma-separated: `spec` (the scenario as it
-    /// is, SPEC decisions) and `literal` (the literal thesis: see
-    /// [`LITERAL`]); the first axis of the sweep. `--set` values apply on top.
+    /// is: the SPEC decisions) and `literal` (apf.argument = sigma,
+    /// apf.bound = metres, links.hysteresis = 0, reading.heading_wrap =
+    /// false, reading.navigation_degree_factor = true,
+    /// reading.beta_velocity = scaled); the first axis of the sweep. `--set`
+    /// values apply on top.
     #[arg(long, value_delimiter = ',')]
     pub reading: Vec<ReadingPreset>,
     /// Output folder (created; must be empty unless --force).
@@ -80,7 +83,7 @@ pub struct SweepArgs {
 pub enum ReadingPreset {
     /// The scenario file as it is (with the shipped files: the SPEC decisions).
     Spec,
-    /// The literal thesis: every key of [`LITERAL`] set.
+    /// The literal thesis: every key of `LITERAL` set.
     Literal,
 }
 
@@ -415,8 +418,12 @@ impl Sweep {
         let base_sc = resolve(&text, path, true)?;
         let mut axes = Vec::new();
         if !args.reading.is_empty() {
-            let mut presets = args.reading.clone();
-            presets.dedup();
+            let mut presets: Vec<ReadingPreset> = Vec::new();
+            for p in &args.reading {
+                if !presets.contains(p) {
+                    presets.push(*p);
+                }
+            }
             axes.push(Axis {
                 name: "reading".into(),
                 values: presets

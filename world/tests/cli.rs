@@ -212,3 +212,35 @@ fn generated_lattice_scenario_runs() {
     assert_eq!(traj.lines().count(), 1 + 50 * 11);
     std::fs::remove_dir_all(dir).ok();
 }
+
+#[test]
+fn continuous_sampling_is_refused_for_multi_process_runs() {
+    let dir = tmp("continuous");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("ch5-continuous.toml");
+    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
+        .unwrap()
+        .replace("[reading]\n", "[reading]\nsampling = \"continuous\"\n");
+    assert!(text.contains("sampling = \"continuous\""));
+    std::fs::write(&file, text).unwrap();
+    let o = world()
+        .args(["run", "--mode", "lockstep", "--run", "cont-refused"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("continuous"));
+    assert!(!dir.join("out").exists());
+    // in-process it runs
+    let o = world()
+        .args(["run", "--in-process", "-q"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("ip"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -400,49 +400,88 @@ type EventFactory = iceoryx2::service::port_factory::event::PortFactory<ipc::Ser
 type PingService =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, u64, ()>;
 
-fn ping_ports(
-    node: &Node<ipc::Service>,
-    run: &RunName,
-    create: bool,
-) -> Result<(
-    PingService,
-    PingService,
-    iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-    iceoryx2::service::port_factory::event::PortFactory<ipc::Service>,
-)> {
-    let svc = |n: &str| ServiceName::new(&run.service(n)).map_err(|e| anyhow::anyhow!("{e:?}"));
-    let deadline = Instant::now() + Duration::from_secs(10);
-    loop {
-        let r = (|| -> Result<_> {
-            let err = |e: &dyn std::fmt::Debug| anyhow::anyhow!("{e:?}");
-            let pubsub = |n: &str| -> Result<PingService> {
-                let b = node.service_builder(&svc(n)?).publish_subscribe::<u64>();
-                if create {
-                    b.create().map_err(|e| err(&e))
-                } else {
-                    b.open().map_err(|e| err(&e))
-                }
-            };
-            let event = |n: &str| -> Result<EventFactory> {
-                let b = node.service_builder(&svc(n)?).event();
-                if create {
-                    b.create().map_err(|e| err(&e))
-                } else {
-                    b.open().map_err(|e| err(&e))
-                }
-            };
-            Ok((
-                pubsub("ping")?,
-                pubsub("pong")?,
-                event("wake-ping")?,
-                event("wake-pong")?,
-            ))
-        })();
-        match r {
-            Ok(p) => return Ok(p),
-            Err(e) if Instant::now() > deadline => return Err(e),
-            Err(_) => std::thread::sleep(Duration::from_millis(10)),
+fn dbg_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("{e:?}")
+}
+
+/// One end of the ping-pong: it sends on one pair of services (data and
+/// wake-up) and receives on the other.
+struct End {
+    publ: iceoryx2::port::publisher::Publisher<ipc::Service, u64, ()>,
+    sub: iceoryx2::port::subscriber::Subscriber<ipc::Service, u64, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    /// The services, kept alive as long as the ports.
+    _services: (PingService, PingService, EventFactory, EventFactory),
+}
+
+impl End {
+    /// The pinging end creates the services; the echo end opens them.
+    fn new(node: &Node<ipc::Service>, run: &RunName, pinger: bool) -> Result<End> {
+        let svc = |n: &str| ServiceName::new(&run.service(n)).map_err(dbg_err);
+        let pubsub = |n: &str| -> Result<PingService> {
+            let b = node.service_builder(&svc(n)?).publish_subscribe::<u64>();
+            if pinger {
+                b.create().map_err(dbg_err)
+            } else {
+                b.open().map_err(dbg_err)
+            }
+        };
+        let event = |n: &str| -> Result<EventFactory> {
+            let b = node.service_builder(&svc(n)?).event();
+            if pinger {
+                b.create().map_err(dbg_err)
+            } else {
+                b.open().map_err(dbg_err)
+            }
+        };
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let (ping, pong, wping, wpong) = loop {
+            match (|| {
+                Ok::<_, anyhow::Error>((
+                    pubsub("ping")?,
+                    pubsub("pong")?,
+                    event("wake-ping")?,
+                    event("wake-pong")?,
+                ))
+            })() {
+                Ok(s) => break s,
+                Err(e) if Instant::now() > deadline => return Err(e),
+                Err(_) => std::thread::sleep(Duration::from_millis(10)),
+            }
+        };
+        let (out, inp, wout, winp) = if pinger {
+            (&ping, &pong, &wping, &wpong)
+        } else {
+            (&pong, &ping, &wpong, &wping)
+        };
+        Ok(End {
+            publ: out.publisher_builder().create().map_err(dbg_err)?,
+            sub: inp.subscriber_builder().create().map_err(dbg_err)?,
+            notifier: wout.notifier_builder().create().map_err(dbg_err)?,
+            listener: winp.listener_builder().create().map_err(dbg_err)?,
+            _services: (ping, pong, wping, wpong),
+        })
+    }
+
+    fn send(&self, v: u64) -> Result<()> {
+        self.publ.send_copy(v).map_err(dbg_err)?;
+        self.notifier.notify().map_err(dbg_err)?;
+        Ok(())
+    }
+
+    /// Waits up to `timeout` and takes what arrived.
+    fn receive(&self, timeout: Duration, mut f: impl FnMut(u64)) -> Result<()> {
+        fipc::ports::wait_events(&self.listener, timeout, |_| {}, "ping-pong")?;
+        while let Some(s) = self.sub.receive().map_err(dbg_err)? {
+            f(*s.payload());
         }
+        Ok(())
+    }
+
+    fn peer_present(&self) -> bool {
+        self._services.0.dynamic_config().number_of_subscribers() > 0
+            && self._services.1.dynamic_config().number_of_publishers() > 0
     }
 }
 
@@ -450,39 +489,19 @@ fn ping_ports(
 fn echo(run: &str) -> Result<()> {
     let run = RunName::new(run)?;
     let node = fipc::node(&run, "echo")?;
-    let (ping, pong, wping, wpong) = ping_ports(&node, &run, false)?;
-    let sub = ping
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let publ = pong
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let listener = wping
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let notifier = wpong
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let idle = Instant::now();
+    let end = End::new(&node, &run, false)?;
     let mut last = Instant::now();
     loop {
-        listener
-            .timed_wait(|_| {}, Duration::from_millis(100))
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        while let Some(s) = sub.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
-            let v = *s.payload();
+        let mut got = Vec::new();
+        end.receive(Duration::from_millis(100), |v| got.push(v))?;
+        for v in got {
             if v == 0 {
                 return Ok(());
             }
-            publ.send_copy(v).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            notifier.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            end.send(v)?;
             last = Instant::now();
         }
-        if last.elapsed() > Duration::from_secs(5) && idle.elapsed() > Duration::from_secs(5) {
+        if last.elapsed() > Duration::from_secs(5) {
             return Ok(()); // the measuring side is gone
         }
     }
@@ -495,28 +514,10 @@ fn floor(seconds: f64) -> Result<Floor> {
         .stdin(Stdio::null())
         .spawn()?]);
     let node = fipc::node(&run, "ping")?;
-    let (ping, pong, wping, wpong) = ping_ports(&node, &run, true)?;
-    let publ = ping
-        .publisher_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let sub = pong
-        .subscriber_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let notifier = wping
-        .notifier_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let listener = wpong
-        .listener_builder()
-        .create()
-        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let end = End::new(&node, &run, true)?;
     // wait for the echo side
     let t = Instant::now();
-    while ping.dynamic_config().number_of_subscribers() == 0
-        || pong.dynamic_config().number_of_publishers() == 0
-    {
+    while !end.peer_present() {
         if t.elapsed() > Duration::from_secs(10) {
             bail!("the echo process did not come");
         }
@@ -532,22 +533,14 @@ fn floor(seconds: f64) -> Result<Floor> {
     for k in 1..=n / 2 {
         sleep_until_ns(t0 + k * period);
         let start = monotonic_ns();
-        publ.send_copy(k).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        notifier.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-        let end = Instant::now() + Duration::from_secs(1);
-        'wait: loop {
-            listener
-                .timed_wait(|_| {}, Duration::from_millis(10))
-                .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-            while let Some(s) = sub.receive().map_err(|e| anyhow::anyhow!("{e:?}"))? {
-                if *s.payload() == k {
-                    rt.record_ns(monotonic_ns() - start);
-                    break 'wait;
-                }
-            }
-            if Instant::now() > end {
-                break;
-            }
+        end.send(k)?;
+        let give_up = Instant::now() + Duration::from_secs(1);
+        let mut back = false;
+        while !back && Instant::now() < give_up {
+            end.receive(Duration::from_millis(10), |v| back |= v == k)?;
+        }
+        if back {
+            rt.record_ns(monotonic_ns() - start);
         }
     }
     // the bare timer
@@ -561,16 +554,13 @@ fn floor(seconds: f64) -> Result<Floor> {
             misses += 1;
         }
     }
-    publ.send_copy(0).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    notifier.notify().map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let end = Instant::now() + Duration::from_secs(5);
-    while child.0[0].try_wait()?.is_none() && Instant::now() < end {
+    end.send(0)?;
+    let stop = Instant::now() + Duration::from_secs(5);
+    while child.0[0].try_wait()?.is_none() && Instant::now() < stop {
         std::thread::sleep(Duration::from_millis(5));
     }
     drop(child);
-    drop((
-        publ, sub, notifier, listener, ping, pong, wping, wpong, node,
-    ));
+    drop((end, node));
     fipc::cleanup::clean_run(&run);
     Ok(Floor {
         pingpong: rt.stats().context("no ping-pong")?.into(),

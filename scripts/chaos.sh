@@ -37,8 +37,11 @@ HAS_LEADER="$("$BIN/world" runs --run "$RUN" --has-leader)"
 PERIOD="$(awk -v r="$RATE" 'BEGIN { printf "%.3f", 1 / r }')"
 echo "chaos.sh: run '$RUN', ${#IDS[@]} agents, one kill every ${PERIOD} s for ${DURATION} s"
 
-kills=0 restarts=0
-end=$(awk -v d="$DURATION" -v s="$(date +%s.%N)" 'BEGIN { printf "%.3f", s + d }')
+kills=0 restarts=0 i=0
+start="$(date +%s.%N)"
+end=$(awk -v d="$DURATION" -v s="$start" 'BEGIN { printf "%.3f", s + d }')
+# one kill at each start + i·period (an absolute schedule: the work of an
+# iteration does not slow the rate down)
 while awk -v e="$end" -v n="$(date +%s.%N)" 'BEGIN { exit !(n < e) }'; do
     "$BIN/world" runs --run "$RUN" >/dev/null 2>&1 || { echo "chaos.sh: the world of run '$RUN' has ended"; break; }
     if [ $LEADER -eq 1 ] && [ "$HAS_LEADER" = yes ] && [ $((RANDOM % (${#IDS[@]} + 1))) -eq 0 ]; then
@@ -61,7 +64,9 @@ while awk -v e="$end" -v n="$(date +%s.%N)" 'BEGIN { exit !(n < e) }'; do
             restarts=$((restarts + 1))
         fi
     fi
-    sleep "$PERIOD"
+    i=$((i + 1))
+    pause=$(awk -v s="$start" -v p="$PERIOD" -v i="$i" -v n="$(date +%s.%N)" 'BEGIN { d = s + i * p - n; printf "%.3f", (d > 0 ? d : 0) }')
+    sleep "$pause"
 done
 wait
 echo "chaos.sh: $kills kills, $restarts restarts"

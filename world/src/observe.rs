@@ -345,31 +345,36 @@ pub fn lyapunov(w: &World) -> f64 {
         .leader
         .map_or((0.0, 0.0, 0.0), |l| (l.v, l.omega, l.theta));
     let dth = |a: f64| if law.heading_wrap { wrap(a) } else { a };
-    let mut v = 0.0;
-    for i in 0..w.n() {
+    // robot i's share: its pairs with higher-indexed robots, its leader and
+    // β-agent terms, its kinetic term
+    let term = |i: usize| -> f64 {
         if !w.active[i] {
-            continue;
+            return 0.0;
         }
         let me = &w.robots[i];
+        let mut v = 0.0;
         for (b, k) in nb.bodies(i).iter().zip(nb.kinds(i)) {
+            let th = match *k {
+                NeighbourKind::Robot(j) if (j as usize) < i => continue,
+                NeighbourKind::Robot(_) => Some(b.theta),
+                NeighbourKind::Leader => Some(th0),
+                NeighbourKind::Beta(_) => None,
+            };
             let pij = [me.x - b.p[0], me.y - b.p[1]];
-            let phi = law.apf.phi_of(pij);
-            let a = sigma_norm(pij, law.epsilon);
-            match *k {
-                NeighbourKind::Robot(j) => {
-                    if (j as usize) > i {
-                        v += phi;
-                        v += 0.5 * law.gains.gamma_theta * a * dth(me.theta - b.theta).powi(2);
-                    }
-                }
-                NeighbourKind::Leader => {
-                    v += phi;
-                    v += 0.5 * law.gains.gamma_theta * a * dth(me.theta - th0).powi(2);
-                }
-                NeighbourKind::Beta(_) => v += phi,
+            v += law.apf.phi_of(pij);
+            if let Some(th) = th {
+                let a = sigma_norm(pij, law.epsilon);
+                v += 0.5 * law.gains.gamma_theta * a * dth(me.theta - th).powi(2);
             }
         }
-        v += 0.5 * ((me.v - v0).powi(2) + (me.omega - om0).powi(2));
+        v + 0.5 * ((me.v - v0).powi(2) + (me.omega - om0).powi(2))
+    };
+    // the same sum in the same order either way
+    if w.n() >= crate::run::PARALLEL_FROM {
+        use rayon::prelude::*;
+        let terms: Vec<f64> = (0..w.n()).into_par_iter().map(term).collect();
+        terms.iter().sum()
+    } else {
+        (0..w.n()).map(term).sum()
     }
-    v
 }

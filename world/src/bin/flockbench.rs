@@ -44,6 +44,9 @@ enum Cmd {
         steps: u64,
         #[arg(long, default_value_t = 3)]
         reps: usize,
+        /// Log the trajectory every k-th step (1 = every step).
+        #[arg(long, default_value_t = 1)]
+        log_every: u64,
     },
     /// Lockstep multi-process: steps/s, the world's share, ratio to in-process.
     Lockstep {
@@ -81,7 +84,12 @@ enum Cmd {
 
 fn main() -> Result<()> {
     match Cli::parse().cmd {
-        Cmd::Engine { n, steps, reps } => engine(&n, steps, reps),
+        Cmd::Engine {
+            n,
+            steps,
+            reps,
+            log_every,
+        } => engine(&n, steps, reps, log_every),
         Cmd::Lockstep { n, steps, reps } => lockstep(&n, steps, reps),
         Cmd::Realtime {
             n,
@@ -148,7 +156,7 @@ fn tmp(tag: &str) -> PathBuf {
 
 /// Steps per second of one in-process run (metrics on, trajectory logged
 /// in bincode at every step).
-fn engine_rate(n: u32, steps: u64) -> Result<f64> {
+fn engine_rate(n: u32, steps: u64, log_every: u64) -> Result<f64> {
     let sc = lattice(n, steps as f64 * 0.01)?;
     let dir = tmp(&format!("engine-{n}"));
     let w = World::new(sc);
@@ -157,7 +165,7 @@ fn engine_rate(n: u32, steps: u64) -> Result<f64> {
         &w,
         LogOptions {
             format: TrajectoryFormat::Bincode,
-            every: 1,
+            every: log_every,
         },
     )?;
     let o = run::run(w, &mut InProcess, &mut out, "in-process", &mut (), &|| {
@@ -170,8 +178,8 @@ fn engine_rate(n: u32, steps: u64) -> Result<f64> {
     Ok(o.summary.steps_logged as f64 / o.summary.wall_seconds)
 }
 
-fn engine(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
-    println!("in-process engine, {steps} steps, metrics on, trajectory logged (bincode), median of {reps}; {}", machine());
+fn engine(ns: &[u32], steps: u64, reps: usize, log_every: u64) -> Result<()> {
+    println!("in-process engine, {steps} steps, metrics on, trajectory logged (bincode) every {log_every} step(s), median of {reps}; {}", machine());
     println!(
         "{:>7} {:>12} {:>18} {:>10}",
         "N", "steps/s", "µs per robot-step", "× real time"
@@ -179,7 +187,7 @@ fn engine(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
     for &n in ns {
         let r = median(
             (0..reps)
-                .map(|_| engine_rate(n, steps))
+                .map(|_| engine_rate(n, steps, log_every))
                 .collect::<Result<Vec<_>>>()?,
         );
         println!(
@@ -302,7 +310,7 @@ fn lockstep(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
         }
         let ip = median(
             (0..reps)
-                .map(|_| engine_rate(n, steps))
+                .map(|_| engine_rate(n, steps, 1))
                 .collect::<Result<Vec<_>>>()?,
         );
         let rate = median(rates);

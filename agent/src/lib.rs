@@ -7,7 +7,7 @@ use flock::control::{torque, View};
 use flock::ipc::ports::AgentPorts;
 use flock::ipc::{iox, registry, signal, IpcError, RunName};
 use flock::msg::{command, monotonic_ns, TorqueMsg, HELLO_STEP};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// How the agent is started.
 #[derive(Debug, Clone)]
@@ -43,19 +43,7 @@ pub struct Misbehaviour {
     pub from_step: u64,
 }
 
-/// Why the agent stopped.
-#[derive(Debug, PartialEq, Eq)]
-pub enum Exit {
-    /// The world said the run is over.
-    Stopped,
-    /// The world disappeared without saying so.
-    WorldGone,
-    /// SIGINT/SIGTERM.
-    Signal,
-}
-
-/// How long without a message before the agent checks that its world lives.
-const IDLE_CHECK: Duration = Duration::from_millis(500);
+pub use flock::ipc::Exit;
 
 fn id_list(ids: &[u32]) -> String {
     match (ids.first(), ids.last()) {
@@ -141,7 +129,7 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
         .ready_notifier
         .notify()
         .map_err(iox("notifying the world"))?;
-    let mut last_message = Instant::now();
+    let mut watch = registry::WorldWatch::new(&opts.run, world_pid);
     let mut law_cache: Option<(flock::msg::WireLaw, flock::Law)> = None;
     loop {
         if signal::requested() {
@@ -163,16 +151,13 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
             newest = Some(s);
         }
         let Some(sample) = newest else {
-            if last_message.elapsed() > IDLE_CHECK {
-                last_message = Instant::now();
-                if registry::live_world_pid(&opts.run) != Some(world_pid) {
-                    return Ok(Exit::WorldGone);
-                }
+            if watch.gone() {
+                return Ok(Exit::WorldGone);
             }
             continue;
         };
         let t_receive_ns = monotonic_ns();
-        last_message = Instant::now();
+        watch.heard();
         let h = *sample.user_header();
         if h.command == command::STOP {
             if let Some(t) = trace.as_mut() {

@@ -7,7 +7,7 @@ use flock::ipc::ports::LeaderPorts;
 use flock::ipc::{iox, registry, signal, IpcError, RunName};
 use flock::leader::LeaderProfile;
 use flock::msg::{command, monotonic_ns, LeaderMsg, HELLO_STEP, LEADER_ID};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -19,12 +19,7 @@ pub struct Options {
     pub wait_again: bool,
 }
 
-#[derive(Debug, PartialEq, Eq)]
-pub enum Exit {
-    Stopped,
-    WorldGone,
-    Signal,
-}
+pub use flock::ipc::Exit;
 
 pub fn run(opts: &Options) -> Result<Exit, IpcError> {
     signal::install();
@@ -65,7 +60,7 @@ fn serve(ports: &LeaderPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ip
         .ready_notifier
         .notify()
         .map_err(iox("notifying the world"))?;
-    let mut last_message = Instant::now();
+    let mut watch = registry::WorldWatch::new(&opts.run, world_pid);
     loop {
         if signal::requested() {
             return Ok(Exit::Signal);
@@ -85,15 +80,12 @@ fn serve(ports: &LeaderPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ip
             newest = Some(*s.payload());
         }
         let Some(req) = newest else {
-            if last_message.elapsed() > Duration::from_millis(500) {
-                last_message = Instant::now();
-                if registry::live_world_pid(&opts.run) != Some(world_pid) {
-                    return Ok(Exit::WorldGone);
-                }
+            if watch.gone() {
+                return Ok(Exit::WorldGone);
             }
             continue;
         };
-        last_message = Instant::now();
+        watch.heard();
         if req.command == command::STOP {
             return Ok(Exit::Stopped);
         }

@@ -32,6 +32,17 @@ pub mod signal;
 
 pub use config::{node, run_config, RunName, ICEORYX2_VERSION};
 
+/// Why an agent or the leader stopped serving its world.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Exit {
+    /// The world said the run is over.
+    Stopped,
+    /// The world disappeared without saying so.
+    WorldGone,
+    /// SIGINT/SIGTERM.
+    Signal,
+}
+
 /// Why an IPC operation failed.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {

@@ -179,6 +179,41 @@ pub fn live_world_pid(run: &RunName) -> Option<u32> {
     }
 }
 
+/// How an agent or the leader notices that its world is gone: after half
+/// a second without a message it looks at the registry (cheap), and the
+/// world is gone when the run has no live world, or another one.
+pub struct WorldWatch {
+    run: RunName,
+    pid: u32,
+    last: std::time::Instant,
+}
+
+impl WorldWatch {
+    const SILENCE: std::time::Duration = std::time::Duration::from_millis(500);
+
+    pub fn new(run: &RunName, world_pid: u32) -> Self {
+        Self {
+            run: run.clone(),
+            pid: world_pid,
+            last: std::time::Instant::now(),
+        }
+    }
+
+    /// A message came from the world.
+    pub fn heard(&mut self) {
+        self.last = std::time::Instant::now();
+    }
+
+    /// Nothing came: is the world gone?
+    pub fn gone(&mut self) -> bool {
+        if self.last.elapsed() < Self::SILENCE {
+            return false;
+        }
+        self.last = std::time::Instant::now();
+        live_world_pid(&self.run) != Some(self.pid)
+    }
+}
+
 /// Every run with a live world.
 pub fn live_runs() -> Vec<WorldRecord> {
     let mut out = Vec::new();

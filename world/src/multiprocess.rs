@@ -782,6 +782,8 @@ impl Controllers for MultiProcess {
 
     fn report(&self) -> Option<ProcessReport> {
         let misses: u64 = self.agents.iter().map(|a| a.misses).sum();
+        // one pass over the histograms (per agent too)
+        let latency = self.latency.report();
         Some(ProcessReport {
             run: self.opts.run.to_string(),
             timing: self.opts.timing.name().to_string(),
@@ -807,8 +809,8 @@ impl Controllers for MultiProcess {
             max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,
             leader_misses: self.leader_misses,
             lost_policy: self.opts.lost,
-            steps_meeting_deadline: self.latency.report().steps_meeting_deadline,
-            latency: self.latency.report().run,
+            steps_meeting_deadline: latency.steps_meeting_deadline,
+            latency: latency.run,
         })
     }
 }

@@ -129,15 +129,22 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
     // no other agent was lost
     assert_eq!(ev.iter().filter(|e| e.1 == "agent_lost").count(), 1);
     // detected within 3 periods of the kill: the robot's last fresh torque is
-    // at most 3 steps before the loss (the misses in between are logged)
-    let misses_before: Vec<u64> = ev
+    // at most 3 steps before the loss. The kill shows as the unbroken run of
+    // misses that ends at the loss; a miss earlier than that, after which
+    // the agent answered again, is the busy machine's, not the kill's.
+    let misses: std::collections::BTreeSet<u64> = ev
         .iter()
         .filter(|e| e.1 == "deadline_miss" && e.2 == "4" && e.0 <= lost.0)
         .map(|e| e.0)
         .collect();
+    let mut first_missed = lost.0;
+    while first_missed > 0 && misses.contains(&(first_missed - 1)) {
+        first_missed -= 1;
+    }
     assert!(
-        misses_before.iter().all(|&k| lost.0 - k <= 3),
-        "{misses_before:?} before {lost:?}"
+        lost.0 - first_missed <= 3,
+        "robot 4 missed steps {first_missed}..={} before its loss was noticed ({misses:?})",
+        lost.0
     );
     // handling the loss did not cost the world its period: the steps around
     // it (waiting for torques, noticing the loss, its own work) each took

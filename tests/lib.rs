@@ -262,8 +262,23 @@ pub fn leader_cmd(run: &str, scenario: &Path) -> Command {
 
 /// Starts a whole flock: the world, then the leader and one agent per robot.
 pub fn start_flock(procs: &mut Procs, scenario: &Path, mode: &str, run: &str, out: &Path) {
+    start_flock_with(procs, scenario, mode, run, out, &[]);
+}
+
+/// [`start_flock`] with more arguments for the world.
+pub fn start_flock_with(
+    procs: &mut Procs,
+    scenario: &Path,
+    mode: &str,
+    run: &str,
+    out: &Path,
+    world_args: &[&str],
+) {
     let sc = flock::Scenario::load(scenario).expect("scenario");
-    procs.spawn("world", &mut world_cmd(scenario, mode, run, out));
+    procs.spawn(
+        "world",
+        world_cmd(scenario, mode, run, out).args(world_args),
+    );
     if sc.leader.is_some() {
         procs.spawn("leader", &mut leader_cmd(run, scenario));
     }

@@ -5,13 +5,17 @@ use flock_tests::*;
 use std::time::Duration;
 
 fn lockstep_matches_in_process(name: &str) {
+    lockstep_with_matches_in_process(name, &[]);
+}
+
+fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
     let run = unique_run(name);
     let dir = TempDir::new(name);
     let (mp, ip) = (dir.path().join("mp"), dir.path().join("ip"));
     std::fs::create_dir_all(&ip).unwrap();
     let scen = scenario(name);
     let mut procs = Procs::default();
-    start_flock(&mut procs, &scen, "lockstep", &run, &mp);
+    start_flock_with(&mut procs, &scen, "lockstep", &run, &mp, world_args);
     let st = procs
         .wait("world", Duration::from_secs(300))
         .expect("the world finishes");
@@ -42,7 +46,44 @@ fn lockstep_matches_in_process(name: &str) {
     assert_eq!(s["completed"], true);
     assert_eq!(s["processes"]["timing"], "lockstep");
     assert_eq!(s["processes"]["deadline_misses"], 0);
+    let window = match world_args {
+        ["--window", w] => w,
+        _ => "all",
+    };
+    assert_eq!(s["processes"]["dispatch_window"], window);
+    if window == "1" {
+        one_exchange_at_a_time(&mp.join("latency.csv"));
+    }
     assert_left_nothing(&run);
+}
+
+/// With a window of one, the exchanges of a step do not overlap: their
+/// round trips fit one after another into the step's wait, so the wait is
+/// at least the sum of the upper half of them (≥ n/2 × their median). Sent
+/// all at once they overlap and the wait is about the longest one.
+fn one_exchange_at_a_time(latency_csv: &std::path::Path) {
+    let mut rd = csv::Reader::from_path(latency_csv).expect("latency.csv");
+    let hdr = rd.headers().unwrap().clone();
+    let col = |name: &str| hdr.iter().position(|h| h == name).unwrap();
+    let (c_wait, c_p50, c_answered) = (col("wait_us"), col("round_trip_p50_us"), col("answered"));
+    let mut rows = 0;
+    for r in rd.records() {
+        let r = r.unwrap();
+        let n: usize = r[c_answered].parse().unwrap();
+        if n < 2 {
+            continue;
+        }
+        let wait: f64 = r[c_wait].parse().unwrap();
+        let p50: f64 = r[c_p50].parse().unwrap();
+        let upper_half = (n - n / 2) as f64;
+        assert!(
+            wait + 1.0 >= upper_half * p50,
+            "step {}: wait {wait} µs < {upper_half} × round-trip median {p50} µs: exchanges overlapped",
+            &r[0]
+        );
+        rows += 1;
+    }
+    assert!(rows > 1000, "{rows} steps with answers");
 }
 
 #[test]
@@ -58,6 +99,13 @@ fn lockstep_equals_in_process_ch6() {
 #[test]
 fn lockstep_equals_in_process_ch7() {
     lockstep_matches_in_process("thesis-ch7.toml");
+}
+
+/// One neighbourhood out at a time: every agent is still served at every
+/// step, and the trajectory is the same.
+#[test]
+fn a_dispatch_window_of_one_changes_nothing_in_the_trajectory() {
+    lockstep_with_matches_in_process("thesis-ch7.toml", &["--window", "1"]);
 }
 
 const FOUR_ROBOTS: &str = r#"

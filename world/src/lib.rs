@@ -2,6 +2,7 @@
 //! metrics, the output files, and the command-line front of the `world`
 //! binary.
 
+pub mod dispatch;
 pub mod engine;
 pub mod generate;
 pub mod latency;

@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 use flock::ipc::{signal, RunName};
 use std::path::PathBuf;
 use std::time::Duration;
+use world::dispatch::{self, Window};
 use world::multiprocess::{self, LostPolicy, MultiProcess, Timing};
 use world::output::{self, LogOptions, TrajectoryFormat};
 use world::{engine::World, generate, run};
@@ -146,6 +147,13 @@ struct RunArgs {
     /// world's own work (torques must arrive before period − margin).
     #[arg(long, default_value_t = 1.0)]
     margin_ms: f64,
+    /// How many neighbourhoods are out at once: `all`, or a count. Default:
+    /// 4 in realtime runs of up to 100 agents (each agent's round trip stays
+    /// near a bare ping-pong), `all` otherwise (lockstep: the fastest; big
+    /// realtime flocks: fewest missed deadlines). The trajectory does not
+    /// depend on it.
+    #[arg(long)]
+    window: Option<Window>,
 }
 
 /// The progress bar, fed with the live agents and misses of a multi-process run.
@@ -384,6 +392,9 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
                 brake_time: world.scenario.file.processes.brake_time,
                 latency_dir: Some(a.out.clone()),
                 answer_timeout: Duration::from_secs(1),
+                window: a
+                    .window
+                    .unwrap_or_else(|| dispatch::default_window(m == Mode::Realtime, world.n())),
                 scenario_path: std::fs::canonicalize(&a.scenario)
                     .unwrap_or_else(|_| a.scenario.clone())
                     .to_string_lossy()

@@ -9,6 +9,7 @@
 //!   torque that misses its step's deadline is not applied late, the robot
 //!   keeps its previous torque (zero-order hold) and the miss is counted.
 
+use crate::dispatch::Window;
 use crate::engine::World;
 use crate::latency::{LatencyRecorder, Timestamps};
 use crate::observe::{Event, ProcessReport};
@@ -72,6 +73,8 @@ pub struct Options {
     /// Lockstep: an agent that is alive but gives no valid answer for this
     /// long is passed over for the step (its robot keeps its torque).
     pub answer_timeout: Duration,
+    /// How many neighbourhoods are out at once (see [`crate::dispatch`]).
+    pub window: Window,
 }
 
 struct Agent {
@@ -83,6 +86,8 @@ struct Agent {
     pid: Option<u32>,
     /// Whether this step's torque is in hand.
     answered: bool,
+    /// When this step's neighbourhood went out (monotonic ns).
+    sent_ns: Option<u64>,
     misses: u64,
     consecutive_misses: u64,
 }
@@ -196,6 +201,7 @@ impl MultiProcess {
                 alive: true,
                 pid: None,
                 answered: false,
+                sent_ns: None,
                 misses: 0,
                 consecutive_misses: 0,
             })
@@ -358,6 +364,72 @@ impl MultiProcess {
     /// check looks at the pids they reported; the full one (at most every
     /// [`FULL_CHECK_EVERY`]) lists the run's nodes, for processes that died
     /// before saying who they are.
+    /// Sends agent `a` the neighbourhood of its robot at t_k.
+    fn send_neighbourhood(
+        &mut self,
+        w: &World,
+        a: usize,
+        broadcast: Option<[f64; 2]>,
+    ) -> Result<()> {
+        let ag = &mut self.agents[a];
+        let i = ag.robot;
+        let bodies = w.neighbourhoods().bodies(i);
+        let t_pub = monotonic_ns();
+        ag.sent_ns = Some(t_pub);
+        let header = NeighbourhoodHeader {
+            step: w.k,
+            sender: WORLD_ID,
+            robot: ag.id,
+            command: command::STEP,
+            count: bodies.len() as u32,
+            t_publish_ns: t_pub,
+            t: w.t(),
+            own: Body::of_robot(&w.robots[i]),
+            leader_broadcast: broadcast.unwrap_or([0.0, 0.0]),
+            has_leader_broadcast: broadcast.is_some() as u32,
+            _pad: 0,
+            law: self.law,
+        };
+        self.ports.send_neighbourhood(a, header, bodies)?;
+        Ok(())
+    }
+
+    /// Sends neighbourhoods from `order[*next..]` while the dispatch window
+    /// has room (every one of them once `all` is set). Returns when the
+    /// first exchange still holding a place expires, if any.
+    fn dispatch(
+        &mut self,
+        w: &World,
+        order: &[usize],
+        next: &mut usize,
+        all: bool,
+        broadcast: Option<[f64; 2]>,
+    ) -> Result<Option<u64>> {
+        while *next < order.len() {
+            let free = if all {
+                usize::MAX
+            } else {
+                let sent = order[..*next].iter().filter_map(|&a| {
+                    let ag = &self.agents[a];
+                    ag.sent_ns.filter(|_| ag.alive && !ag.answered)
+                });
+                let room = self.opts.window.room(monotonic_ns(), sent);
+                if room.free == 0 {
+                    return Ok(room.frees_at);
+                }
+                room.free
+            };
+            let end = order.len().min(next.saturating_add(free));
+            for &a in &order[*next..end] {
+                if self.agents[a].alive && w.active[self.agents[a].robot] {
+                    self.send_neighbourhood(w, a, broadcast)?;
+                }
+            }
+            *next = end;
+        }
+        Ok(None)
+    }
+
     fn check_liveness(&mut self, w: &World, want_full: bool) {
         let mut lost = Vec::new();
         for (a, ag) in self.agents.iter().enumerate() {
@@ -534,33 +606,18 @@ impl Controllers for MultiProcess {
 
     fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
         let k = w.k;
-        let t = w.t();
         let broadcast = w.leader_broadcast();
         let t_pub = monotonic_ns();
-        for a in 0..self.agents.len() {
-            let ag = &mut self.agents[a];
+        let mut order = Vec::with_capacity(self.agents.len());
+        for (a, ag) in self.agents.iter_mut().enumerate() {
             ag.answered = false;
-            let i = ag.robot;
-            if !ag.alive || !w.active[i] {
-                continue;
+            ag.sent_ns = None;
+            if ag.alive && w.active[ag.robot] {
+                order.push(a);
             }
-            let bodies = w.neighbourhoods().bodies(i);
-            let header = NeighbourhoodHeader {
-                step: k,
-                sender: WORLD_ID,
-                robot: ag.id,
-                command: command::STEP,
-                count: bodies.len() as u32,
-                t_publish_ns: t_pub,
-                t,
-                own: Body::of_robot(&w.robots[i]),
-                leader_broadcast: broadcast.unwrap_or([0.0, 0.0]),
-                has_leader_broadcast: broadcast.is_some() as u32,
-                _pad: 0,
-                law: self.law,
-            };
-            self.ports.send_neighbourhood(a, header, bodies)?;
         }
+        let mut next = 0;
+        let mut expiry = self.dispatch(w, &order, &mut next, false, broadcast)?;
         // the leader's next state travels while the agents compute
         if k < w.scenario.steps {
             self.request_leader(w, k + 1)?;
@@ -572,23 +629,26 @@ impl Controllers for MultiProcess {
             }
             Timing::Lockstep => None,
         };
-        let mut pending = self
-            .agents
-            .iter()
-            .filter(|ag| ag.alive && w.active[ag.robot])
-            .count();
+        // realtime: from half-way to the deadline on, every remaining agent
+        // gets its neighbourhood at once (each keeps time to answer)
+        let all_at = deadline.map(|d| t_pub + (d.saturating_sub(t_pub)) / 2);
+        let mut pending = order.len();
         let lockstep = self.opts.timing == Timing::Lockstep;
         let mut last_progress = Instant::now();
         let step_began = Instant::now();
         let mut signalled = std::mem::take(&mut self.signalled);
         while pending > 0 {
+            if next < order.len() {
+                let all = all_at.is_some_and(|t| monotonic_ns() >= t);
+                expiry = self.dispatch(w, &order, &mut next, all, broadcast)?;
+            }
             if deadline.is_none() && step_began.elapsed() > self.opts.answer_timeout {
                 // alive but silent (stopped, or answering nonsense): go on
                 break;
             }
-            let wait = match deadline {
+            let now = monotonic_ns();
+            let mut wait = match deadline {
                 Some(d) => {
-                    let now = monotonic_ns();
                     if now >= d {
                         break;
                     }
@@ -596,6 +656,12 @@ impl Controllers for MultiProcess {
                 }
                 None => Duration::from_millis(10),
             };
+            if next < order.len() {
+                // wake up when a place in the window frees by time
+                for t in expiry.into_iter().chain(all_at) {
+                    wait = wait.min(Duration::from_nanos(t.saturating_sub(now)));
+                }
+            }
             self.ports.wait_ready(wait, |id| signalled.push(id))?;
             let stalled = last_progress.elapsed() > self.opts.stall_check;
             if stalled {
@@ -787,6 +853,7 @@ impl Controllers for MultiProcess {
         Some(ProcessReport {
             run: self.opts.run.to_string(),
             timing: self.opts.timing.name().to_string(),
+            dispatch_window: self.opts.window.to_string(),
             agents: self.agents.len(),
             startup_seconds: self.startup.as_secs_f64(),
             steps: self.steps,

@@ -82,6 +82,8 @@ pub struct Event {
 pub struct ProcessReport {
     pub run: String,
     pub timing: String,
+    /// Neighbourhoods out at once: `all` or a count (`world run --window`).
+    pub dispatch_window: String,
     pub agents: usize,
     pub startup_seconds: f64,
     pub steps: u64,

@@ -1059,6 +1059,11 @@ fn clap_refuses_unknown_flags_and_wrong_values() {
             "invalid value 'xml' for '--log-format",
         ),
         (vec!["--lost", "explode"], "is not a policy"),
+        (vec!["--window", "0"], "a window is `all` or a count"),
+        (
+            vec!["--window", "many"],
+            "invalid value 'many' for '--window",
+        ),
         (vec!["--startup-timeout", "soon"], "invalid value 'soon'"),
         (
             vec!["--in-process", "--mode", "lockstep"],

@@ -3,7 +3,7 @@
 //! ```text
 //! flockbench engine   [--n 10,100,1000,10000] [--steps 200] [--reps 3]
 //! flockbench lockstep [--n 10,50,100,200] [--steps 1000] [--reps 3]
-//! flockbench realtime [--n 10,50,100,200] [--seconds 10]
+//! flockbench realtime [--n 10,50,100,200] [--seconds 10] [--window all,4]
 //! flockbench floor    [--seconds 10] [--json FILE]
 //! flockbench report   <latency.json> <floor.json>
 //! ```
@@ -18,6 +18,7 @@ use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use world::dispatch::Window;
 use world::generate::{lattice_toml, LatticeOptions};
 use world::latency::{Hist, Stats};
 use world::multiprocess::{self, LostPolicy, MultiProcess, Timing};
@@ -66,6 +67,10 @@ enum Cmd {
         /// Also measure the floors (ping-pong, bare timer) for this long first.
         #[arg(long, default_value_t = 10.0)]
         floor_seconds: f64,
+        /// Dispatch windows to compare at each N (`all`: every neighbourhood
+        /// at once), in one invocation.
+        #[arg(long, value_delimiter = ',', default_value = "all,4")]
+        window: Vec<Window>,
     },
     /// The machine's floor: a bare iceoryx2 ping-pong at a 10 ms cadence
     /// (events, as the flock wakes up) and a bare 10 ms absolute-deadline sleep.
@@ -95,7 +100,8 @@ fn main() -> Result<()> {
             n,
             seconds,
             floor_seconds,
-        } => realtime(&n, seconds, floor_seconds),
+            window,
+        } => realtime(&n, seconds, floor_seconds, &window),
         Cmd::Floor { seconds, json } => {
             let f = floor(seconds)?;
             print_floor(&f);
@@ -229,7 +235,12 @@ struct MpResult {
     summary: world::observe::Summary,
 }
 
-fn multi_process(sc: flock::Scenario, timing: Timing, tag: &str) -> Result<MpResult> {
+fn multi_process(
+    sc: flock::Scenario,
+    timing: Timing,
+    window: Window,
+    tag: &str,
+) -> Result<MpResult> {
     let run = RunName::new(&format!("bench-{}-{tag}", std::process::id()))?;
     let agent = bin("agent")?;
     // spawn first: processes started after the services exist would inherit their fds
@@ -263,6 +274,7 @@ fn multi_process(sc: flock::Scenario, timing: Timing, tag: &str) -> Result<MpRes
         scenario_path: String::new(),
         latency_dir: None,
         answer_timeout: Duration::from_secs(1),
+        window,
     };
     let mut ctl = MultiProcess::start(&w, opts, &|| false)?;
     let mut out = RunOutput::create(
@@ -303,6 +315,7 @@ fn lockstep(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
             let m = multi_process(
                 lattice(n, steps as f64 * 0.01)?,
                 Timing::Lockstep,
+                Window::new(None),
                 &format!("ls{n}-{r}"),
             )?;
             rates.push(m.steps_per_s);
@@ -332,7 +345,7 @@ fn lockstep(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
     Ok(())
 }
 
-fn realtime(ns: &[u32], seconds: f64, floor_seconds: f64) -> Result<()> {
+fn realtime(ns: &[u32], seconds: f64, floor_seconds: f64, windows: &[Window]) -> Result<()> {
     println!(
         "realtime multi-process, 10 ms period, {seconds} s each; {}",
         machine()
@@ -340,29 +353,42 @@ fn realtime(ns: &[u32], seconds: f64, floor_seconds: f64) -> Result<()> {
     let f = floor(floor_seconds)?;
     print_floor(&f);
     println!(
-        "{:>5} {:>14} {:>12} {:>12} {:>14} {:>14}",
-        "N", "miss rate", "rt p50 µs", "rt p99 µs", "p99 / floor", "late starts"
+        "{:>5} {:>7} {:>11} {:>11} {:>11} {:>12} {:>12} {:>12}",
+        "N",
+        "window",
+        "miss rate",
+        "rt p50 µs",
+        "rt p99 µs",
+        "p99 / floor",
+        "wait p99 µs",
+        "late starts"
     );
     for &n in ns {
-        let m = multi_process(
-            lattice(n, seconds)?,
-            Timing::Realtime {
-                period: Duration::from_millis(10),
-                margin: Duration::from_millis(1),
-            },
-            &format!("rt{n}"),
-        )?;
-        let p = m.summary.processes.as_ref().unwrap();
-        let rt = p.latency.get("round_trip").copied();
-        println!(
-            "{:>5} {:>13.3}% {:>12.1} {:>12.1} {:>14.2} {:>14}",
-            n,
-            100.0 * p.deadline_miss_rate,
-            rt.map_or(0.0, |x| x.p50_us),
-            rt.map_or(0.0, |x| x.p99_us),
-            rt.map_or(0.0, |x| x.p99_us) / f.pingpong.p99_us,
-            p.late_step_starts
-        );
+        for &win in windows {
+            let m = multi_process(
+                lattice(n, seconds)?,
+                Timing::Realtime {
+                    period: Duration::from_millis(10),
+                    margin: Duration::from_millis(1),
+                },
+                win,
+                &format!("rt{n}-{win}"),
+            )?;
+            let p = m.summary.processes.as_ref().unwrap();
+            let rt = p.latency.get("round_trip").copied();
+            let wait = p.latency.get("wait").copied();
+            println!(
+                "{:>5} {:>7} {:>10.3}% {:>11.1} {:>11.1} {:>12.2} {:>12.1} {:>12}",
+                n,
+                win.to_string(),
+                100.0 * p.deadline_miss_rate,
+                rt.map_or(0.0, |x| x.p50_us),
+                rt.map_or(0.0, |x| x.p99_us),
+                rt.map_or(0.0, |x| x.p99_us) / f.pingpong.p99_us,
+                wait.map_or(0.0, |x| x.p99_us),
+                p.late_step_starts
+            );
+        }
     }
     Ok(())
 }

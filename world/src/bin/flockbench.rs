@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! flockbench engine   [--n 10,100,1000,10000] [--steps 200] [--reps 3]
-//! flockbench lockstep [--n 10,50,100,200] [--steps 1000] [--reps 3]
+//! flockbench lockstep [--n 10,50,100,200] [--steps 1000] [--reps 3] [--window all]
 //! flockbench realtime [--n 10,50,100,200] [--seconds 10] [--window all,4]
 //! flockbench floor    [--seconds 10] [--json FILE]
 //! flockbench report   <latency.json> <floor.json>
@@ -57,6 +57,9 @@ enum Cmd {
         steps: u64,
         #[arg(long, default_value_t = 3)]
         reps: usize,
+        /// Dispatch window (`all`: every neighbourhood at once).
+        #[arg(long, default_value = "all")]
+        window: Window,
     },
     /// Realtime multi-process: deadline-miss rate and round-trip p99.
     Realtime {
@@ -95,7 +98,12 @@ fn main() -> Result<()> {
             reps,
             log_every,
         } => engine(&n, steps, reps, log_every),
-        Cmd::Lockstep { n, steps, reps } => lockstep(&n, steps, reps),
+        Cmd::Lockstep {
+            n,
+            steps,
+            reps,
+            window,
+        } => lockstep(&n, steps, reps, window),
         Cmd::Realtime {
             n,
             seconds,
@@ -302,8 +310,8 @@ fn multi_process(
     })
 }
 
-fn lockstep(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
-    println!("lockstep multi-process (world + N agent processes, blocking on iceoryx2 events), {steps} steps, median of {reps}; {}", machine());
+fn lockstep(ns: &[u32], steps: u64, reps: usize, window: Window) -> Result<()> {
+    println!("lockstep multi-process (world + N agent processes, blocking on iceoryx2 events, window {window}), {steps} steps, median of {reps}; {}", machine());
     println!(
         "{:>5} {:>12} {:>14} {:>8} {:>13} {:>11} {:>10}",
         "N", "steps/s", "in-process/s", "ratio", "world share", "rt p50 µs", "rt p99 µs"
@@ -315,7 +323,7 @@ fn lockstep(ns: &[u32], steps: u64, reps: usize) -> Result<()> {
             let m = multi_process(
                 lattice(n, steps as f64 * 0.01)?,
                 Timing::Lockstep,
-                Window::new(None),
+                window,
                 &format!("ls{n}-{r}"),
             )?;
             rates.push(m.steps_per_s);

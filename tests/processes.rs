@@ -539,7 +539,7 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     for id in 1..=9u32 {
         procs.spawn(
             &format!("agent-{id}"),
-            &mut agent_cmd(&run, id).stderr(std::process::Stdio::piped()),
+            agent_cmd(&run, id).stderr(std::process::Stdio::piped()),
         );
     }
     let mut waiting = agent_cmd(&run, 10);

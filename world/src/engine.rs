@@ -161,10 +161,9 @@ impl World {
             // t = 0: every pair closer than R_s is linked
             self.links = Links::initial(&self.points, sc.r_s, sc.hysteresis, act);
             self.initial_edges = self.links.edges().collect();
-            let mut pair = pair;
             self.links
                 .grid()
-                .for_each_pair_within(&self.points, sc.r_s, |i, j, d| pair(i, j, d));
+                .for_each_pair_within(&self.points, sc.r_s, pair);
             self.sensed = true;
         } else {
             self.links.update(&self.points, act, pair);

@@ -278,7 +278,7 @@ pub struct BinStep {
 }
 
 enum Trajectory {
-    Csv(CsvOut),
+    Csv(Box<CsvOut>),
     Bin(BlockFile),
 }
 
@@ -354,7 +354,9 @@ impl RunOutput {
         let sc = &world.scenario;
         let decimals = t_decimals(sc.step);
         let traj = match opts.format {
-            TrajectoryFormat::Csv => Trajectory::Csv(csv_out(&dir.join("trajectory.csv"))?),
+            TrajectoryFormat::Csv => {
+                Trajectory::Csv(Box::new(csv_out(&dir.join("trajectory.csv"))?))
+            }
             TrajectoryFormat::Bincode => {
                 let mut f = BlockFile::create(&dir.join("trajectory.bin"))?;
                 let h = BinHeader {
@@ -394,9 +396,11 @@ impl RunOutput {
         self.tbuf.clear();
         write!(self.tbuf, "{:.*}", self.decimals, w.t()).ok();
         let t = self.tbuf.as_str();
-        if w.k % self.opts.every == 0 {
+        if w.k.is_multiple_of(self.opts.every) {
             match &mut self.traj {
                 Trajectory::Csv(c) => {
+                    // i indexes the robots, their activity, ids and torques
+                    #[allow(clippy::needless_range_loop)]
                     for i in 0..w.n() {
                         if !w.active[i] {
                             continue;

@@ -100,7 +100,7 @@ fn divergence_is_reported_with_time_and_robot_and_a_nonzero_exit() {
     assert!(err.contains("diverged at t = 0.05 s (robot "), "{err}");
     // the log is kept and parses
     let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
-    let n = rd.records().map(|r| r.unwrap()).count();
+    let n = rd.records().collect::<Result<Vec<_>, _>>().unwrap().len();
     assert_eq!(n, 10 * 5);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();

@@ -115,6 +115,8 @@ pub fn raise_nofile_limit() -> std::io::Result<(u64, u64)> {
         if libc::getrlimit(libc::RLIMIT_NOFILE, &mut rl) != 0 {
             return Err(std::io::Error::last_os_error());
         }
+        // rlim_t is u64 on Linux, not everywhere
+        #[allow(clippy::unnecessary_cast)]
         let before = rl.rlim_cur as u64;
         if rl.rlim_cur < rl.rlim_max {
             rl.rlim_cur = rl.rlim_max;
@@ -122,6 +124,7 @@ pub fn raise_nofile_limit() -> std::io::Result<(u64, u64)> {
                 return Err(std::io::Error::last_os_error());
             }
         }
+        #[allow(clippy::unnecessary_cast)]
         Ok((before, rl.rlim_cur as u64))
     }
 }

@@ -384,12 +384,7 @@ impl WorldPorts {
     /// Waits up to `timeout` for ready events; calls `f(sender id)` for each.
     /// A signal ends the wait early (the caller looks at its stop flag).
     pub fn wait_ready(&self, timeout: Duration, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
-        wait_events(
-            &self.ready_listener,
-            timeout,
-            |id| f(id),
-            "waiting for torques",
-        )
+        wait_events(&self.ready_listener, timeout, &mut f, "waiting for torques")
     }
 
     /// Takes whatever is pending without waiting.

@@ -115,6 +115,8 @@ pub struct Timestamps {
 #[derive(Debug, Clone, Serialize)]
 pub struct LatencyReport {
     pub timing: String,
+    /// Neighbourhoods out at once: `all` or a count.
+    pub dispatch_window: String,
     pub steps: u64,
     /// Steps at which every live agent's torque arrived before the deadline.
     pub steps_meeting_deadline: u64,
@@ -144,6 +146,7 @@ struct Row {
 /// Collects every exchange of a run.
 pub struct LatencyRecorder {
     timing: String,
+    window: String,
     run: Segments,
     per_agent: Vec<(u32, Segments)>,
     world_compute: Hist,
@@ -158,9 +161,10 @@ pub struct LatencyRecorder {
 }
 
 impl LatencyRecorder {
-    pub fn new(timing: &str, ids: &[u32], csv: Option<CsvOut>) -> Self {
+    pub fn new(timing: &str, window: &str, ids: &[u32], csv: Option<CsvOut>) -> Self {
         Self {
             timing: timing.into(),
+            window: window.into(),
             run: Segments::new(3),
             per_agent: ids.iter().map(|&id| (id, Segments::new(2))).collect(),
             world_compute: Hist::new(3),
@@ -266,6 +270,7 @@ impl LatencyRecorder {
         }
         LatencyReport {
             timing: self.timing.clone(),
+            dispatch_window: self.window.clone(),
             steps: self.steps,
             steps_meeting_deadline: self.met,
             run,
@@ -285,8 +290,8 @@ pub fn table(r: &LatencyReport) -> String {
     let mut o = String::new();
     writeln!(
         o,
-        "  latency ({}, {} steps, {} met every deadline) [µs]:",
-        r.timing, r.steps, r.steps_meeting_deadline
+        "  latency ({}, window {}, {} steps, {} met every deadline) [µs]:",
+        r.timing, r.dispatch_window, r.steps, r.steps_meeting_deadline
     )
     .ok();
     writeln!(
@@ -337,7 +342,7 @@ mod tests {
 
     #[test]
     fn segments_of_an_exchange() {
-        let mut r = LatencyRecorder::new("lockstep", &[1, 2], None);
+        let mut r = LatencyRecorder::new("lockstep", "all", &[1, 2], None);
         r.exchange(
             0,
             Timestamps {

@@ -272,6 +272,7 @@ impl MultiProcess {
             },
             latency: LatencyRecorder::new(
                 opts.timing.name(),
+                &opts.window.to_string(),
                 &sc.ids,
                 match &opts.latency_dir {
                     Some(d) => Some(crate::output::csv_out(&d.join("latency.csv"))?),

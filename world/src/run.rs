@@ -252,6 +252,7 @@ pub fn describe(s: &Summary) -> String {
         if !p.latency.is_empty() {
             let rep = crate::latency::LatencyReport {
                 timing: p.timing.clone(),
+                dispatch_window: p.dispatch_window.clone(),
                 steps: p.steps,
                 steps_meeting_deadline: p.steps_meeting_deadline,
                 run: p.latency.clone(),

@@ -640,8 +640,9 @@ fn report(latency: &Path, floor: &Path) -> Result<()> {
     let run = &l["run"];
     let get = |seg: &str, q: &str| run[seg][q].as_f64();
     println!(
-        "flock ({}, {} steps, {} met every deadline) against the floor:",
+        "flock ({}, window {}, {} steps, {} met every deadline) against the floor:",
         l["timing"].as_str().unwrap_or("?"),
+        l["dispatch_window"].as_str().unwrap_or("?"),
         l["steps"],
         l["steps_meeting_deadline"]
     );

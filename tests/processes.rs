@@ -523,7 +523,8 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
                 assert_eq!(rows.iter().filter(|r| r[0] == last[0]).count(), 9);
             }
         }
-        assert!(procs.wait_all(Duration::from_secs(20)).len() <= 1);
+        let stuck = procs.wait_all(Duration::from_secs(20));
+        assert!(stuck.is_empty(), "still running: {stuck:?}");
         assert_clean(&run);
     }
 }

@@ -105,9 +105,10 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         .wait("world", Duration::from_secs(120))
         .expect("the world finishes");
     assert!(st.success(), "{st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
     assert!(
-        procs.wait_all(Duration::from_secs(20)).len() <= 2,
-        "only the two killed ones may be reaped here"
+        stuck.is_empty(),
+        "still running after the world ended: {stuck:?}"
     );
     let s = summary(&out);
     assert_eq!(s["completed"], true, "{}", s["diverged"]);
@@ -148,25 +149,34 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
     );
     // handling the loss did not cost the world its period: the steps around
     // it (waiting for torques, noticing the loss, its own work) each took
-    // less than 3 periods. (How late a step *starts* also carries the
-    // virtual machine's timer overshoot, tens of ms at times, which is not
-    // the loss's doing: that is in the run's figures, not asserted here.)
+    // less than 3 periods — or, on a machine that stalls the world now and
+    // then anyway, no longer than the slowest step elsewhere in the run
+    // (that stall is the machine's, not the loss's). How late a step
+    // *starts* carries the virtual machine's timer overshoot, tens of ms at
+    // times: that is in the run's figures, not asserted here.
     let mut rd = csv::Reader::from_path(out.join("latency.csv")).unwrap();
     let hdr = rd.headers().unwrap().clone();
     let col = |name: &str| hdr.iter().position(|h| h == name).unwrap();
     let (c_wait, c_world) = (col("wait_us"), col("world_compute_us"));
-    let mut seen = 0;
+    let mut around = Vec::new();
+    let mut slowest_elsewhere = 0.0f64;
     for r in rd.records() {
         let r = r.unwrap();
         let k: u64 = r[0].parse().unwrap();
-        if k + 1 < lost.0 || k > lost.0 + 3 {
-            continue;
-        }
         let busy: f64 = r[c_wait].parse::<f64>().unwrap() + r[c_world].parse::<f64>().unwrap();
-        assert!(busy < 30_000.0, "step {k} took {busy} µs around the loss");
-        seen += 1;
+        if k + 1 >= lost.0 && k <= lost.0 + 3 {
+            around.push((k, busy));
+        } else {
+            slowest_elsewhere = slowest_elsewhere.max(busy);
+        }
     }
-    assert_eq!(seen, 5);
+    assert_eq!(around.len(), 5);
+    for (k, busy) in around {
+        assert!(
+            busy < 30_000.0_f64.max(slowest_elsewhere),
+            "step {k} took {busy} µs around the loss (slowest elsewhere: {slowest_elsewhere} µs)"
+        );
+    }
     // while lost the robot was braked: its speed fell
     let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
     let speeds: Vec<(u64, f64)> = rd
@@ -195,7 +205,7 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         .find(|e| e.1 == "leader_rejoined")
         .expect("leader back");
     assert!(lr.0 > ll.0);
-    assert!(s["processes"]["leader_misses"].as_u64().unwrap() >= lr.0 - ll.0 - 3);
+    assert!(s["processes"]["leader_misses"].as_u64().unwrap() + 3 >= lr.0 - ll.0);
     // the leader's path has no jump: extrapolation is exact for constant v_p,0
     let mut rd = csv::Reader::from_path(out.join("leader.csv")).unwrap();
     let pts: Vec<(f64, f64)> = rd
@@ -293,6 +303,13 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
         "{}",
         s["events"]
     );
+    // every restarted agent took its robot back (a restart the world
+    // refused, or one that died, would leave a loss without a rejoin)
+    assert_eq!(
+        s["events"]["agent_rejoined"], s["events"]["agent_lost"],
+        "{}",
+        s["events"]
+    );
     // every simulated step is in the trajectory exactly once, for every robot
     let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
     let mut count = std::collections::BTreeMap::<(u64, u32), u32>::new();
@@ -305,14 +322,24 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
     assert!(count.values().all(|&c| c == 1));
     // afterwards: no process of the run, no shared memory
     procs.wait_all(Duration::from_secs(20));
+    // (pgrep exits 1 when nothing matches, 0 when something does; `--`
+    // keeps the pattern from being read as an option)
+    let alive = || {
+        let o = std::process::Command::new("pgrep")
+            .args(["-f", "--", &format!("--run {run} ")])
+            .output()
+            .expect("pgrep runs");
+        match o.status.code() {
+            Some(1) => false,
+            Some(0) => true,
+            c => panic!(
+                "pgrep failed ({c:?}): {}",
+                String::from_utf8_lossy(&o.stderr)
+            ),
+        }
+    };
     assert!(
-        wait_until(Duration::from_secs(20), || std::process::Command::new(
-            "pgrep"
-        )
-        .args(["-f", &format!("--run {run} ")])
-        .output()
-        .map(|o| o.stdout.is_empty())
-        .unwrap_or(false)),
+        wait_until(Duration::from_secs(20), || !alive()),
         "processes of the run are still alive"
     );
     assert_clean(&run);

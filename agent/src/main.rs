@@ -11,14 +11,14 @@ use std::time::Duration;
     about = "One robot's controller: neighbourhood in, wheel torques out"
 )]
 struct Cli {
-    /// Run name of the flock (the world's --run; default: the scenario's name).
+    /// Run name of the flock: the world's --run, or the scenario's name when the world was started without one.
     #[arg(long)]
     run: String,
     /// Robot id (from 1).
     #[arg(long)]
     id: u32,
     /// Seconds to wait for the world to appear.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
     wait_world: f64,
     /// When the world disappears, wait for a new world of the same run.
     #[arg(long)]
@@ -55,7 +55,7 @@ fn main() {
     let opts = agent::Options {
         run,
         id: cli.id,
-        wait_world: Duration::from_secs_f64(cli.wait_world.max(0.0)),
+        wait_world: Duration::from_secs_f64(cli.wait_world),
         wait_again: cli.wait,
         trace: cli.trace.clone(),
         misbehave: cli.misbehave.map(|kind| agent::Misbehaviour {

@@ -19,7 +19,7 @@ struct Cli {
     #[arg(long)]
     run: Option<String>,
     /// Seconds to wait for the world to appear.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
     wait_world: f64,
     /// When the world disappears, wait for a new world of the same run.
     #[arg(long)]
@@ -51,7 +51,7 @@ fn real_main(cli: &Cli) -> Result<i32, (i32, String)> {
         run: run.clone(),
         profile,
         d: sc.params.d,
-        wait_world: Duration::from_secs_f64(cli.wait_world.max(0.0)),
+        wait_world: Duration::from_secs_f64(cli.wait_world),
         wait_again: cli.wait,
     };
     match leader::run(&opts) {

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Obstacle {
+    #[serde(with = "crate::scenario::xy")]
     pub centre: [f64; 2],
     pub radius: f64,
 }

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields)]
 pub struct LeaderSpec {
     /// Initial position p_0(0) of its centre of mass \[m\].
+    #[serde(with = "crate::scenario::xy")]
     pub p: [f64; 2],
     /// Initial heading θ_0(0) \[rad\].
     pub theta: f64,

@@ -7,6 +7,7 @@
 pub mod angle;
 pub mod beta;
 pub mod body;
+pub mod cli;
 pub mod control;
 pub mod grid;
 pub mod ipc;

@@ -15,6 +15,28 @@ use crate::random::SplitMix64;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// `[x, y]` in a scenario file: exactly two numbers (serde alone would read
+/// the first two of a longer array and drop the rest without a word).
+pub mod xy {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(p: &[f64; 2], s: S) -> Result<S::Ok, S::Error> {
+        p.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 2], D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        match v[..] {
+            [x, y] => Ok([x, y]),
+            _ => Err(D::Error::invalid_length(
+                v.len(),
+                &"an array of length 2, [x, y]",
+            )),
+        }
+    }
+}
+
 /// What the file says, as written.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -254,6 +276,7 @@ pub struct RandomCfg {
 #[serde(deny_unknown_fields)]
 pub struct RobotInit {
     pub id: u32,
+    #[serde(with = "xy")]
     pub p: [f64; 2],
     #[serde(default)]
     pub theta: Option<f64>,
@@ -269,7 +292,7 @@ pub struct RobotInit {
 pub struct Lattice {
     pub n: u32,
     pub spacing: f64,
-    #[serde(default)]
+    #[serde(default, with = "xy")]
     pub origin: [f64; 2],
 }
 
@@ -749,6 +772,30 @@ impl Scenario {
                     )
                 };
                 return bad(&placed(b, "p"), what);
+            }
+            // the leader enters the potential like a robot: on top of one,
+            // the first torque is not finite
+            if let Some(l) = leader {
+                let near = pts
+                    .iter()
+                    .enumerate()
+                    .map(|(i, q)| {
+                        (
+                            i,
+                            ((q[0] - l.p[0]).powi(2) + (q[1] - l.p[1]).powi(2)).sqrt(),
+                        )
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((i, d)) = near.filter(|&(_, d)| d < 2.0 * r_b) {
+                    return bad(
+                        "leader.p",
+                        format!(
+                            "the leader starts {d:.3} m from robot {}, closer than 2 r_b = {}: its potential acts as a collision at t = 0; move it",
+                            inits[i].id,
+                            2.0 * r_b
+                        ),
+                    );
+                }
             }
             for (k, o) in file.obstacles.iter().enumerate() {
                 for (i, q) in pts.iter().enumerate() {

@@ -50,6 +50,10 @@ pub fn lattice_toml(o: &LatticeOptions) -> String {
     let side = (o.n as f64).sqrt().ceil();
     let width = (side - 1.0) * o.spacing;
     let centre = [width / 2.0, width / 2.0];
+    // the leader: in the middle of the lattice cell nearest the centre, so
+    // never on a robot (for an odd side the centre itself is a robot)
+    let mid = ((side - 1.0) / 2.0).floor() + 0.5;
+    let leader = [mid * o.spacing, mid * o.spacing];
     let name = o.name.clone().unwrap_or_else(|| format!("lattice-{}", o.n));
     let mut s = String::new();
     let alg = match o.algorithm {
@@ -97,7 +101,7 @@ pub fn lattice_toml(o: &LatticeOptions) -> String {
         writeln!(
             s,
             "[leader]\np = [{:?}, {:?}]\ntheta = 0.0\nv = 1.0\nomega = 0.0\n",
-            centre[0], centre[1]
+            leader[0], leader[1]
         )
         .ok();
     }

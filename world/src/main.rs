@@ -124,7 +124,7 @@ struct RunArgs {
     #[arg(long, value_enum, default_value_t = TrajectoryFormat::Csv)]
     log_format: TrajectoryFormat,
     /// Log the trajectory every k-th step only (metrics: every step).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     log_every: u64,
     /// No summary on standard output.
     #[arg(long, short)]
@@ -134,7 +134,7 @@ struct RunArgs {
     #[arg(long)]
     allow_disconnected: bool,
     /// Seconds to wait for every agent and the leader to appear.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
     startup_timeout: f64,
     /// Draw the figures into <out>/figures/ at the end.
     #[arg(long)]
@@ -145,7 +145,7 @@ struct RunArgs {
     lost: Option<LostPolicy>,
     /// Realtime: milliseconds kept free at the end of each period for the
     /// world's own work (torques must arrive before period − margin).
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = flock::cli::millis)]
     margin_ms: f64,
     /// How many neighbourhoods are out at once: `all`, or a count. Default:
     /// 4 in realtime runs of up to 100 agents (each agent's round trip stays
@@ -353,17 +353,34 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
         return Ok(2);
     }
     let run_name = match &a.run {
-        Some(r) => RunName::new(r)?,
+        Some(r) => match RunName::new(r) {
+            Ok(n) => n,
+            Err(e) => {
+                eprintln!("error: --run: {e}");
+                return Ok(2);
+            }
+        },
         None => RunName::from_scenario_name(&scenario.name),
     };
-    if let Err(e) = output::prepare_dir(&a.out, a.force) {
+    if let Err(e) = output::prepare_run_dir(&a.out, a.force, Some(&a.scenario)) {
         // bad input too: nothing has run
         eprintln!("error: {e:#}");
         return Ok(2);
     }
-    // keep the scenario beside its results (the plots read it)
-    std::fs::copy(&a.scenario, a.out.join("scenario.toml"))
-        .with_context(|| format!("cannot copy the scenario into {}", a.out.display()))?;
+    // keep the scenario beside its results (the plots read it) — unless it
+    // is that very file (a run repeated in its own folder)
+    let copy = a.out.join("scenario.toml");
+    let same = match (
+        std::fs::canonicalize(&a.scenario),
+        std::fs::canonicalize(&copy),
+    ) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    };
+    if !same {
+        std::fs::copy(&a.scenario, &copy)
+            .with_context(|| format!("cannot copy the scenario into {}", a.out.display()))?;
+    }
     signal::install();
     let step = scenario.step;
     let world = World::new(scenario);

@@ -159,8 +159,13 @@ const FULL_CHECK_EVERY: Duration = Duration::from_millis(200);
 impl MultiProcess {
     /// Claims the run name, creates every service sized for the scenario,
     /// and waits until every agent and the leader are there.
-    pub fn start(w: &World, opts: Options, stop: &dyn Fn() -> bool) -> Result<Self> {
+    pub fn start(w: &World, mut opts: Options, stop: &dyn Fn() -> bool) -> Result<Self> {
         let sc = &w.scenario;
+        if opts.timing == Timing::Lockstep {
+            // no deadline to keep: an exchange holds its place until answered
+            // (a dead agent's place frees when its loss is noticed)
+            opts.window.budget_ns = u64::MAX;
+        }
         if sc.reading.sampling != flock::scenario::Sampling::Zoh {
             bail!(
                 "reading.sampling = \"continuous\" re-evaluates the control law in every RK4 stage, \
@@ -169,9 +174,9 @@ impl MultiProcess {
         }
         match flock::ipc::config::raise_nofile_limit() {
             Ok((_, after)) if (after as usize) < 16 * sc.n() + 64 => eprintln!(
-                "warning: only {after} open files allowed; {} agents need about {}",
+                "warning: only {after} open files allowed; {} agents need about {} (raise `ulimit -n`)",
                 sc.n(),
-                12 * sc.n() + 64
+                16 * sc.n() + 64
             ),
             Ok(_) => {}
             Err(e) => eprintln!("warning: cannot raise the open-file limit: {e}"),
@@ -361,10 +366,6 @@ impl MultiProcess {
         self.event(w, "agent_lost", Some(id), format!("{why}; robot {policy}"));
     }
 
-    /// Marks the agents (and the leader) whose process is gone. The cheap
-    /// check looks at the pids they reported; the full one (at most every
-    /// [`FULL_CHECK_EVERY`]) lists the run's nodes, for processes that died
-    /// before saying who they are.
     /// Sends agent `a` the neighbourhood of its robot at t_k.
     fn send_neighbourhood(
         &mut self,
@@ -431,6 +432,10 @@ impl MultiProcess {
         Ok(None)
     }
 
+    /// Marks the agents (and the leader) whose process is gone. The cheap
+    /// check looks at the pids they reported; the full one (at most every
+    /// [`FULL_CHECK_EVERY`]) lists the run's nodes, for processes that died
+    /// before saying who they are.
     fn check_liveness(&mut self, w: &World, want_full: bool) {
         let mut lost = Vec::new();
         for (a, ag) in self.agents.iter().enumerate() {

@@ -311,6 +311,50 @@ impl Default for LogOptions {
 
 /// Checks that `dir` can take a run's output: it is created if missing; an
 /// existing non-empty folder is refused unless `force`.
+/// What a run writes into its folder: `--force` removes these (and only
+/// these) first, so that nothing of an earlier run is left to be mistaken
+/// for this one's (an old `leader.csv` would be plotted into a flock
+/// without a leader).
+pub const RUN_FILES: &[&str] = &[
+    "trajectory.csv",
+    "trajectory.bin",
+    "leader.csv",
+    "metrics.csv",
+    "events.csv",
+    "summary.json",
+    "latency.json",
+    "latency.csv",
+    "scenario.toml",
+];
+
+/// The figures' folder of a run (`world plot`).
+pub const FIGURES_DIR: &str = "figures";
+
+/// Makes `dir` ready for a run's files: created if missing, refused if not
+/// empty (unless `force`: then the files of an earlier run, [`RUN_FILES`]
+/// and [`FIGURES_DIR`], are removed, except `keep`), and probed for writing.
+pub fn prepare_run_dir(dir: &Path, force: bool, keep: Option<&Path>) -> Result<()> {
+    prepare_dir(dir, force)?;
+    if !force {
+        return Ok(());
+    }
+    let keep = keep.and_then(|k| std::fs::canonicalize(k).ok());
+    for f in RUN_FILES {
+        let p = dir.join(f);
+        if !p.exists() || std::fs::canonicalize(&p).ok() == keep {
+            continue;
+        }
+        std::fs::remove_file(&p)
+            .with_context(|| format!("--force: cannot remove the old {}", p.display()))?;
+    }
+    let figs = dir.join(FIGURES_DIR);
+    if figs.is_dir() {
+        std::fs::remove_dir_all(&figs)
+            .with_context(|| format!("--force: cannot remove the old {}", figs.display()))?;
+    }
+    Ok(())
+}
+
 pub fn prepare_dir(dir: &Path, force: bool) -> Result<()> {
     if dir.exists() {
         if !dir.is_dir() {

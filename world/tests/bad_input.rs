@@ -593,6 +593,24 @@ fn cases() -> Vec<Case> {
             "max_speed",
         ),
         case(
+            "leader on top of a robot",
+            ch7().set("leader", "p", "[3.0, 0.5]"),
+            "leader.p",
+            "from robot 2, closer than 2 r_b",
+        ),
+        case(
+            "three coordinates",
+            ch5().set("robots#7", "p", "[3.5, 3.5, 1.0]"),
+            "robots[id=7].p",
+            "invalid length 3, expected an array of length 2",
+        ),
+        case(
+            "obstacle centre with three coordinates",
+            ch7().set("obstacles#0", "centre", "[13.0, 10.0, 0.0]"),
+            "obstacles[0].centre",
+            "invalid length 3",
+        ),
+        case(
             "leader faster than the guard",
             ch7().set("leader", "v", "250.0"),
             "leader.v",

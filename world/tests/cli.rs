@@ -244,3 +244,60 @@ fn continuous_sampling_is_refused_for_multi_process_runs() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// A scenario file cut to `seconds`, written into `dir`.
+fn short(name: &str, seconds: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario(name))
+        .unwrap()
+        .replace("duration = 20.0", &format!("duration = {seconds:?}"));
+    std::fs::create_dir_all(dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn force_removes_an_earlier_runs_files_and_keeps_a_scenario_run_in_place() {
+    let d = tmp("force");
+    let out = d.join("out");
+    let run = |scen: &Path, extra: &[&str]| {
+        let o = world()
+            .args(["run", "--in-process", "--quiet", "--force"])
+            .arg(scen)
+            .arg("--out")
+            .arg(&out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    // a leader run with figures and a binary log…
+    run(
+        &short("thesis-ch7.toml", 0.5, &d),
+        &["--log-format", "bincode", "--plot"],
+    );
+    assert!(out.join("leader.csv").exists() && out.join("trajectory.bin").exists());
+    assert!(out.join("figures").is_dir());
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    // …then a flock without a leader in the same folder
+    run(&short("thesis-ch5.toml", 0.5, &d), &[]);
+    for gone in ["leader.csv", "trajectory.bin", "figures"] {
+        assert!(
+            !out.join(gone).exists(),
+            "{gone} of the earlier run is left"
+        );
+    }
+    assert!(out.join("trajectory.csv").exists());
+    // the tool removes only its own files
+    assert_eq!(
+        std::fs::read_to_string(out.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    // the run's own scenario.toml, run again in place, survives
+    let own = out.join("scenario.toml");
+    let before = std::fs::read(&own).unwrap();
+    assert!(!before.is_empty());
+    run(&own, &[]);
+    assert_eq!(std::fs::read(&own).unwrap(), before);
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -631,20 +631,15 @@ impl AgentPorts {
             .default_event_id(EventId::new(id as usize))
             .create()
             .map_err(iox("ready notifier"))?;
-        let torque_pub = match torque.publisher_builder().create() {
-            Ok(p) => p,
-            Err(_) => {
-                // a dead predecessor may still hold the slot: clean up, retry once
-                cleanup_dead_nodes(run);
-                match torque.publisher_builder().create() {
-                    Ok(p) => p,
-                    Err(_) => {
-                        report_refusal(run, world_pid, id, crate::msg::refusal::ID_TAKEN);
-                        return Err(IpcError::Refused(format!(
-                            "robot {id} of run `{run}` already has a live agent; stop it first (or use another id)"
-                        )));
-                    }
-                }
+        let torque_pub = match claim(run, &format!("agent-{id}"), || {
+            torque.publisher_builder().create()
+        }) {
+            Some(p) => p,
+            None => {
+                report_refusal(run, world_pid, id, crate::msg::refusal::ID_TAKEN);
+                return Err(IpcError::Refused(format!(
+                    "robot {id} of run `{run}` already has a live agent; stop it first (or use another id)"
+                )));
             }
         };
         Ok(AgentPorts {
@@ -656,6 +651,39 @@ impl AgentPorts {
             torque,
             node,
         })
+    }
+}
+
+/// How long a process taking over a robot (or the leader) keeps trying
+/// while the only other holder of the slot is a dead node.
+const CLAIM_PATIENCE: Duration = Duration::from_secs(3);
+
+/// Creates the single publisher that makes this process `who` (`agent-<id>`
+/// or `leader`). The slot may still be held by a killed predecessor whose
+/// resources nobody has cleaned up yet (iceoryx2 #601, #1584), or whose
+/// clean-up the world is doing right now (#1578): while no *live* node other
+/// than this one has the name, clean up and retry with a growing pause.
+/// `None`: another live process holds it.
+fn claim<T, E>(run: &RunName, who: &str, mut create: impl FnMut() -> Result<T, E>) -> Option<T> {
+    let name = run.node_name(who);
+    let end = std::time::Instant::now() + CLAIM_PATIENCE;
+    let mut pause = Duration::from_millis(5);
+    loop {
+        if let Ok(p) = create() {
+            return Some(p);
+        }
+        // this process's own node has the name too
+        let others = crate::ipc::cleanup::live_nodes(run)
+            .iter()
+            .filter(|n| **n == name)
+            .count()
+            .saturating_sub(1);
+        if others > 0 || std::time::Instant::now() >= end {
+            return None;
+        }
+        cleanup_dead_nodes(run);
+        std::thread::sleep(pause);
+        pause = (pause * 2).min(Duration::from_millis(200));
     }
 }
 
@@ -765,15 +793,10 @@ impl LeaderPorts {
             .default_event_id(EventId::new(LEADER_ID as usize))
             .create()
             .map_err(iox("leader ready notifier"))?;
-        let state_pub = match state.publisher_builder().create() {
-            Ok(p) => p,
-            Err(_) => {
-                cleanup_dead_nodes(run);
-                state.publisher_builder().create().map_err(|_| {
-                    IpcError::Refused(format!("run `{run}` already has a live leader process"))
-                })?
-            }
-        };
+        let state_pub =
+            claim(run, "leader", || state.publisher_builder().create()).ok_or_else(|| {
+                IpcError::Refused(format!("run `{run}` already has a live leader process"))
+            })?;
         Ok(LeaderPorts {
             request_sub,
             wake_listener,

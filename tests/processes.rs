@@ -275,6 +275,16 @@ fn the_world_names_the_agents_that_never_came() {
         .read_to_string(&mut err)
         .unwrap();
     assert!(err.contains("robots 9, 10"), "{err}");
+    // nothing was simulated, and the files say so: headers, no rows
+    for (f, first) in [
+        ("trajectory.csv", "t,id,x,y,theta,v,omega,tau_r,tau_l"),
+        ("metrics.csv", "t,connectivity,"),
+        ("events.csv", "step,t,kind,robot,detail"),
+    ] {
+        let text = std::fs::read_to_string(out.join(f)).unwrap();
+        assert!(text.starts_with(first), "{f}: {text:?}");
+        assert_eq!(text.lines().count(), 1, "{f}: {text:?}");
+    }
     // the agents notice that the world is gone and exit by themselves
     let stuck = procs.wait_all(Duration::from_secs(20));
     assert!(stuck.is_empty(), "{stuck:?}");

@@ -125,6 +125,11 @@ pub struct LatencyReport {
     pub per_agent: BTreeMap<u32, BTreeMap<&'static str, Stats>>,
 }
 
+/// `latency.csv`, its header written at once.
+pub fn csv_file(path: &std::path::Path) -> anyhow::Result<CsvOut> {
+    crate::output::csv_out_headed::<Row>(path)
+}
+
 /// One row of `latency.csv`.
 #[derive(Debug, Default, Serialize)]
 struct Row {

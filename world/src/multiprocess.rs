@@ -280,7 +280,7 @@ impl MultiProcess {
                 &opts.window.to_string(),
                 &sc.ids,
                 match &opts.latency_dir {
-                    Some(d) => Some(crate::output::csv_out(&d.join("latency.csv"))?),
+                    Some(d) => Some(crate::latency::csv_file(&d.join("latency.csv"))?),
                     None => None,
                 },
             ),

@@ -14,7 +14,7 @@ use serde::Serialize;
 pub const CONSENSUS_TOL: f64 = 0.01;
 
 /// The metrics at one step (one row of `metrics.csv`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct StepMetrics {
     pub t: Stamp,
     /// Relative connectivity C(t).
@@ -44,7 +44,7 @@ pub struct StepMetrics {
 
 /// A simulated time that prints with the step's decimals (0.07, not
 /// 0.07000000000000001).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Stamp(pub f64, pub u8);
 
 impl Stamp {

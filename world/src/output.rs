@@ -217,6 +217,28 @@ pub fn csv_out(path: &Path) -> Result<CsvOut> {
     })
 }
 
+/// [`csv_out`] for rows of type `T`, with the header written out at once:
+/// a run that stops before its first step still leaves files that parse.
+pub fn csv_out_headed<T: Serialize + Default>(path: &Path) -> Result<CsvOut> {
+    let file = BlockFile::create_with(path, true)?;
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(file.clone());
+    w.write_record(&header_of::<T>()?)?;
+    w.flush()?;
+    file.write_out()?;
+    Ok(CsvOut { w, file })
+}
+
+/// The CSV header serde gives rows of type `T` (their field names).
+fn header_of<T: Serialize + Default>() -> Result<csv::StringRecord> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(T::default())?;
+    let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut rd = csv::Reader::from_reader(&bytes[..]);
+    Ok(rd.headers()?.clone())
+}
+
 fn commit(w: &mut CsvOut, force: bool) -> io::Result<()> {
     w.w.flush()?;
     w.file.commit(force)
@@ -233,7 +255,7 @@ pub enum TrajectoryFormat {
 }
 
 /// One row of `trajectory.csv`: the state at t_k and the torque computed from it.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct TrajectoryRow<T> {
     pub t: T,
     pub id: u32,
@@ -246,7 +268,7 @@ pub struct TrajectoryRow<T> {
     pub tau_l: f64,
 }
 
-#[derive(Serialize)]
+#[derive(Serialize, Default)]
 struct LeaderRow<'a> {
     t: &'a str,
     x: f64,
@@ -399,7 +421,9 @@ impl RunOutput {
         let decimals = t_decimals(sc.step);
         let traj = match opts.format {
             TrajectoryFormat::Csv => {
-                Trajectory::Csv(Box::new(csv_out(&dir.join("trajectory.csv"))?))
+                Trajectory::Csv(Box::new(csv_out_headed::<TrajectoryRow<&str>>(
+                    &dir.join("trajectory.csv"),
+                )?))
             }
             TrajectoryFormat::Bincode => {
                 let mut f = BlockFile::create(&dir.join("trajectory.bin"))?;
@@ -415,14 +439,14 @@ impl RunOutput {
             }
         };
         let leader = match sc.leader {
-            Some(_) => Some(csv_out(&dir.join("leader.csv"))?),
+            Some(_) => Some(csv_out_headed::<LeaderRow>(&dir.join("leader.csv"))?),
             None => None,
         };
         Ok(Self {
             dir: dir.to_owned(),
             traj,
             leader,
-            metrics: csv_out(&dir.join("metrics.csv"))?,
+            metrics: csv_out_headed::<crate::observe::StepMetrics>(&dir.join("metrics.csv"))?,
             events: None,
             opts: LogOptions {
                 every: opts.every.max(1),
@@ -511,6 +535,8 @@ impl RunOutput {
                 .has_headers(false)
                 .from_writer(file.clone());
             w.write_record(["step", "t", "kind", "robot", "detail"])?;
+            w.flush()?;
+            file.write_out()?;
             self.events = Some(CsvOut { w, file });
         }
         Ok(())

@@ -273,18 +273,25 @@ fn the_step_timing_of_a_multi_process_run_is_plotted_as_latency() {
 }
 
 #[test]
-fn a_latency_file_of_another_format_is_skipped() {
+fn a_damaged_latency_file_is_an_error_naming_it_and_an_empty_one_is_skipped() {
     let dir = run_ch7("latency-other", Some(0.2), TrajectoryFormat::Csv, true);
-    std::fs::write(dir.0.join("latency.csv"), "a,b\n1,2\n").unwrap();
+    let lat = dir.0.join("latency.csv");
+    // another format
+    std::fs::write(&lat, "a,b\n1,2\n").unwrap();
+    let e = err_of(&dir.0);
+    assert!(e.contains("latency.csv") && e.contains("_us"), "{e}");
+    // not CSV at all
+    std::fs::write(&lat, [0xff, 0xfe, 0x00, 0x41]).unwrap();
+    assert!(err_of(&dir.0).contains("latency.csv"));
+    // rows of nothing that parses
+    std::fs::write(&lat, "step,wait_us\n0,x\n1,y\n").unwrap();
+    let e = err_of(&dir.0);
+    assert!(e.contains("latency.csv") && e.contains("2 rows"), "{e}");
+    // a run that stopped before its first step: a header only, no figure
+    std::fs::write(&lat, "step,wait_us,round_trip_p50_us\n").unwrap();
     let files = plot_run(&dir.0, &PlotOptions::default()).unwrap();
     assert_eq!(files.len(), 2 * FIGURES.len());
     assert!(!dir.0.join("figures/latency.svg").exists());
-    // nor is a file that is not CSV at all an error
-    std::fs::write(dir.0.join("latency.csv"), [0xff, 0xfe, 0x00, 0x41]).unwrap();
-    assert_eq!(
-        plot_run(&dir.0, &PlotOptions::default()).unwrap().len(),
-        2 * FIGURES.len()
-    );
 }
 
 #[test]

@@ -486,24 +486,31 @@ pub fn read_summary(path: &Path) -> Result<serde_json::Map<String, serde_json::V
 }
 
 /// Reads a latency file (`latency.csv`, or the `steps.csv` of a
-/// multi-process run) if it is there and has `*_us` columns; anything else
-/// (no file, another format) gives `None`. Rows or fields that do not parse
-/// are left out.
-pub fn read_latency(path: &Path) -> Option<Latency> {
+/// multi-process run): `Ok(None)` when there is none, or no step in it (a
+/// run that stopped before its first step); an error naming the file when
+/// it is there but is not a latency file (no `*_us` columns, nothing that
+/// parses). Single fields that do not parse are left out.
+pub fn read_latency(path: &Path) -> Result<Option<Latency>, PlotError> {
+    if !path.exists() {
+        return Ok(None);
+    }
     let mut r = csv::ReaderBuilder::new()
         .has_headers(true)
         .flexible(true)
         .from_path(path)
-        .ok()?;
+        .map_err(|e| damaged(path, format!("cannot be read as CSV: {e}")))?;
     let h: Vec<String> = r
         .headers()
-        .ok()?
+        .map_err(|e| damaged(path, format!("its header does not parse: {e}")))?
         .iter()
         .map(|s| s.trim().to_string())
         .collect();
     let us: Vec<usize> = (0..h.len()).filter(|&i| h[i].ends_with("_us")).collect();
     if us.is_empty() {
-        return None;
+        return Err(damaged(
+            path,
+            "no `*_us` column: not a latency file (wait_us, round_trip_p50_us, …)",
+        ));
     }
     let step = ["step", "k", "t"]
         .iter()
@@ -518,7 +525,9 @@ pub fn read_latency(path: &Path) -> Option<Latency> {
         .or_else(|| us.iter().copied().find(|&i| h[i] == "wait_us"));
     let mut cols: Vec<Vec<f64>> = vec![Vec::new(); us.len()];
     let mut over: Vec<(f64, f64)> = Vec::new();
+    let mut rows = 0usize;
     for rec in r.records() {
+        rows += 1;
         let Ok(rec) = rec else { continue };
         let get = |i: usize| {
             rec.get(i)
@@ -543,14 +552,21 @@ pub fn read_latency(path: &Path) -> Option<Latency> {
         .map(|(&i, c)| (h[i].clone(), c))
         .collect();
     if columns.is_empty() {
-        return None;
+        return if rows == 0 {
+            Ok(None)
+        } else {
+            Err(damaged(
+                path,
+                format!("none of its {rows} rows has a latency that parses"),
+            ))
+        };
     }
     let round_trip = match (step, rt) {
         (Some(s), Some(rt)) if !over.is_empty() => Some((format!("{}|{}", h[s], h[rt]), over)),
         _ => None,
     };
-    Some(Latency {
+    Ok(Some(Latency {
         columns,
         round_trip,
-    })
+    }))
 }

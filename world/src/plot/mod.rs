@@ -267,8 +267,10 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
     } else {
         None
     };
-    let latency = data::read_latency(&dir.join("latency.csv"))
-        .or_else(|| data::read_latency(&dir.join("steps.csv")));
+    let latency = match data::read_latency(&dir.join("latency.csv"))? {
+        Some(l) => Some(l),
+        None => data::read_latency(&dir.join("steps.csv"))?,
+    };
 
     let folder_name = dir
         .canonicalize()

@@ -344,3 +344,76 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
     );
     assert_clean(&run);
 }
+
+/// A torque that misses its step's deadline is not applied late: the robot
+/// keeps its previous torque (zero-order hold), the miss is counted for that
+/// agent, and the agent is not taken for dead.
+#[test]
+fn a_late_torque_is_not_applied_the_robot_keeps_its_previous_one() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let (bad, from) = (3u32, 50u64);
+    let run = unique_run("slow");
+    let dir = TempDir::new("slow");
+    let out = dir.path().join("out");
+    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 2.0");
+    let scen = dir.path().join("ch5-2s.toml");
+    std::fs::write(&scen, text).unwrap();
+    let mut procs = Procs::default();
+    procs.spawn("world", &mut world_cmd(&scen, "realtime", &run, &out));
+    for id in 1..=10u32 {
+        let mut a = agent_cmd(&run, id);
+        if id == bad {
+            a.args(["--misbehave", "slow", "--misbehave-from", &from.to_string()]);
+        }
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(60))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    // every step from `from` on is a miss of that agent, and it stays alive
+    let ev = events(&out);
+    let missed: std::collections::BTreeSet<u64> = ev
+        .iter()
+        .filter(|e| e.1 == "deadline_miss" && e.2 == bad.to_string())
+        .map(|e| e.0)
+        .collect();
+    for k in from..=200 {
+        assert!(missed.contains(&k), "no miss of robot {bad} at step {k}");
+    }
+    assert!(
+        !ev.iter().any(|e| e.1 == "agent_lost"),
+        "a slow agent is not a dead one: {ev:?}"
+    );
+    assert!(
+        s["processes"]["misses_per_agent"][bad.to_string()]
+            .as_u64()
+            .unwrap()
+            >= 151
+    );
+    // its robot kept the torque of step from − 1 all along (never a late one)
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let torques: Vec<(String, String)> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| &r[1] == bad.to_string().as_str())
+        .map(|r| (r[7].to_string(), r[8].to_string()))
+        .collect();
+    assert_eq!(torques.len(), 201);
+    let held = &torques[from as usize - 1];
+    for (k, t) in torques.iter().enumerate().skip(from as usize) {
+        assert_eq!(
+            t, held,
+            "robot {bad}'s torque at step {k} is not the held one"
+        );
+    }
+    // and it was a real torque that changed before the hold
+    assert!(torques[..from as usize].windows(2).any(|w| w[0] != w[1]));
+    assert_left_nothing(&run);
+}

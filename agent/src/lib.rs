@@ -34,6 +34,8 @@ pub enum Misbehave {
     Nan,
     /// Torques stamped with another step than the one asked.
     WrongStep,
+    /// Right torques, 25 ms late (after any 10 ms period's deadline).
+    Slow,
 }
 
 /// What to answer wrongly, and from which step on.
@@ -206,6 +208,10 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
             match m.kind {
                 Misbehave::Nan => msg.tau = [f64::NAN, f64::NAN],
                 Misbehave::WrongStep => msg.step = h.step + 1000,
+                Misbehave::Slow => {
+                    std::thread::sleep(Duration::from_millis(25));
+                    msg.t_publish_ns = monotonic_ns();
+                }
             }
         }
         drop(sample);

@@ -26,8 +26,8 @@ struct Cli {
     /// Write every neighbour received to this CSV file (what the robot saw).
     #[arg(long)]
     trace: Option<std::path::PathBuf>,
-    /// Test only: send non-finite torques (`nan`) or torques stamped with a
-    /// wrong step (`wrong-step`) …
+    /// Test only: send non-finite torques (`nan`), torques stamped with a
+    /// wrong step (`wrong-step`), or right torques 25 ms late (`slow`) …
     #[arg(long, hide = true, value_parser = parse_misbehave)]
     misbehave: Option<agent::Misbehave>,
     /// … from this step on.
@@ -39,7 +39,8 @@ fn parse_misbehave(s: &str) -> Result<agent::Misbehave, String> {
     match s {
         "nan" => Ok(agent::Misbehave::Nan),
         "wrong-step" => Ok(agent::Misbehave::WrongStep),
-        _ => Err(format!("`{s}`: nan or wrong-step")),
+        "slow" => Ok(agent::Misbehave::Slow),
+        _ => Err(format!("`{s}`: nan, wrong-step or slow")),
     }
 }
 

@@ -728,7 +728,10 @@ impl Controllers for MultiProcess {
                 if let Some(p) = pid {
                     ag.pid = Some(p);
                 }
-                if let (Some(answer), false) = (fresh, ag.answered) {
+                // realtime: an answer taken in after the deadline (the world
+                // itself woke late) is not applied late; it counts as missed
+                let late = deadline.is_some_and(|d| t_recv > d);
+                if let (Some(answer), false, false) = (fresh, ag.answered, late) {
                     if w.active[ag.robot] {
                         // a rejected answer leaves the previous torque in place
                         if let Some(tau) = answer {

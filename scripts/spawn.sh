@@ -89,12 +89,18 @@ if ! kill -0 "$WORLD_PID" 2>/dev/null; then
 fi
 LOGS="$OUT/logs"
 mkdir -p "$LOGS"
+# the agents and the leader get a session of their own: Ctrl-C in this
+# terminal reaches the world and this script only, the world finishes its
+# step and tells them to exit (instead of each stopping on its own, mid-step,
+# and the world logging their misses). setsid execs in place here (a
+# background job is no process-group leader), so $! is the process's own pid.
+DETACH=(); command -v setsid >/dev/null 2>&1 && DETACH=(setsid)
 if [ "$HAS_LEADER" = yes ]; then
-    "$BIN/leader" --run "$RUN" --scenario "$SCEN" >"$LOGS/leader.log" 2>&1 &
+    "${DETACH[@]}" "$BIN/leader" --run "$RUN" --scenario "$SCEN" >"$LOGS/leader.log" 2>&1 &
     CHILD_PIDS+=($!); disown $!
 fi
 for id in $IDS; do
-    "$BIN/agent" --run "$RUN" --id "$id" >"$LOGS/agent-$id.log" 2>&1 &
+    "${DETACH[@]}" "$BIN/agent" --run "$RUN" --id "$id" >"$LOGS/agent-$id.log" 2>&1 &
     CHILD_PIDS+=($!); disown $!
 done
 

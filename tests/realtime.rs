@@ -417,3 +417,81 @@ fn a_late_torque_is_not_applied_the_robot_keeps_its_previous_one() {
     assert!(torques[..from as usize].windows(2).any(|w| w[0] != w[1]));
     assert_left_nothing(&run);
 }
+
+/// Ctrl-C in the terminal of `scripts/spawn.sh` (SIGINT to its process
+/// group) stops the run cleanly: the world finishes its step and tells the
+/// agents and the leader to exit, so none of them is logged lost, every
+/// file is whole, and nothing is left.
+#[test]
+fn ctrl_c_to_spawn_sh_stops_the_flock_cleanly() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = unique_run("spawnint");
+    let dir = TempDir::new("spawnint");
+    let out = dir.path().join("out");
+    let text = std::fs::read_to_string(scenario("thesis-ch6.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 600.0");
+    let scen = dir.path().join("long-ch6.toml");
+    std::fs::write(&scen, text).unwrap();
+    let profile = if bins().world.to_string_lossy().contains("/release/") {
+        "release"
+    } else {
+        "debug"
+    };
+    // its own process group, as a shell gives a foreground job
+    let mut procs = Procs::default();
+    let mut c = std::process::Command::new("setsid");
+    c.arg(workspace().join("scripts/spawn.sh"))
+        .arg(&scen)
+        .args(["--mode", "realtime", "--run", &run, "--out"])
+        .arg(&out)
+        .args(["--", "--quiet", "--force"])
+        .env("FLOCK_PROFILE", profile)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    let pgid = procs.spawn("spawn.sh", &mut c) as i32;
+    struct Group(i32);
+    impl Drop for Group {
+        fn drop(&mut self) {
+            // SAFETY: signals our own process group
+            unsafe { libc::kill(-self.0, libc::SIGKILL) };
+        }
+    }
+    let group = Group(pgid);
+    assert!(
+        wait_until(Duration::from_secs(120), || {
+            std::fs::metadata(out.join("trajectory.csv")).is_ok_and(|m| m.len() > 300_000)
+        }),
+        "the flock did not get going"
+    );
+    // SAFETY: SIGINT to the group we started, as Ctrl-C would send it
+    unsafe { libc::kill(-pgid, libc::SIGINT) };
+    let st = procs
+        .wait("spawn.sh", Duration::from_secs(60))
+        .expect("spawn.sh ends after Ctrl-C");
+    assert!(st.success(), "{st:?}");
+    std::mem::forget(group);
+    let s = summary(&out);
+    assert_eq!(s["completed"], false);
+    assert!(s["steps_logged"].as_u64().unwrap() > 100);
+    // the agents and the leader were told to stop by the world, not by the
+    // signal (each says so in its log, which spawn.sh keeps when not empty)
+    let logs = out.join("logs");
+    let said: Vec<String> = std::fs::read_dir(&logs)
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .map(|e| std::fs::read_to_string(e.path()).unwrap_or_default())
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(
+        said.iter().all(|t| !t.contains("stopped by a signal")),
+        "processes stopped by Ctrl-C themselves: {said:?}"
+    );
+    let events = std::fs::read_to_string(out.join("events.csv")).unwrap();
+    assert!(
+        !events.contains("agent_lost") && !events.contains("leader_lost"),
+        "{events}"
+    );
+    assert_left_nothing(&run);
+}

@@ -65,7 +65,10 @@ fn main() {
         }),
     };
     match agent::run(&opts) {
-        Ok(agent::Exit::Stopped) | Ok(agent::Exit::Signal) => {}
+        Ok(agent::Exit::Stopped) => {}
+        Ok(agent::Exit::Signal) => {
+            eprintln!("agent {}: stopped by a signal", cli.id);
+        }
         Ok(agent::Exit::WorldGone) => {
             eprintln!(
                 "agent {}: the world of run `{}` is gone; exiting",

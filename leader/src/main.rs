@@ -58,6 +58,10 @@ fn real_main(cli: &Cli) -> Result<i32, (i32, String)> {
         Ok(leader::Exit::WorldGone) => {
             Err((3, format!("the world of run `{run}` is gone; exiting")))
         }
+        Ok(leader::Exit::Signal) => {
+            eprintln!("leader: stopped by a signal");
+            Ok(0)
+        }
         Ok(_) => Ok(0),
         Err(
             e

@@ -448,17 +448,19 @@ impl Sweep {
             }
             axes.push(a);
         }
-        // each value on its own, so that an error names its --set
+        let seeds = args.seeds.as_deref().map(parse_seeds).transpose()?;
+        // each value on its own, so that an error names its --set (with the
+        // first seed, if any: a value may need one, e.g. random.position_jitter)
+        let first_seed = seeds.as_ref().and_then(|s| s.first().copied());
         for a in &axes {
             for v in &a.values {
                 let mut d = base.clone();
                 let what = format!("`{}={}`", a.name, v.label);
                 apply(&mut d, v).with_context(|| format!("--set {what}"))?;
-                Scenario::from_str(&d.to_string(), path)
+                Scenario::from_str(&with_seed(&d, first_seed), path)
                     .with_context(|| format!("--set {what} makes {} invalid", path.display()))?;
             }
         }
-        let seeds = args.seeds.as_deref().map(parse_seeds).transpose()?;
         // the cartesian product, last axis fastest
         let mut combinations: Vec<Vec<usize>> = vec![Vec::new()];
         for a in &axes {

@@ -358,3 +358,41 @@ fn continuous_control_is_fourth_order_and_zoh_first_order() {
     assert!(z1 / z2 > 1.6 && z1 / z2 < 2.5, "zoh: {z1:e} → {z2:e}");
     assert!(c1 < z1 / 100.0, "continuous {c1:e}, zoh {z1:e}");
 }
+
+/// A value that needs a seed (jittered positions) can be swept on a
+/// scenario without a `[random]` table: the seeds give it one.
+#[test]
+fn position_jitter_can_be_swept_on_the_shipped_scenarios() {
+    let tmp = Tmp::new("jitter");
+    let out = tmp.join("out");
+    let short = tmp.join("ch5.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(scenario("thesis-ch5.toml"))
+            .unwrap()
+            .replace("duration = 20.0", "duration = 0.5"),
+    )
+    .unwrap();
+    sweep(
+        &[
+            short.to_str().unwrap(),
+            "--seeds",
+            "1..3",
+            "--set",
+            "random.position_jitter=0,0.05",
+        ],
+        &out,
+    );
+    let runs = read_csv(&out.join("runs.csv"));
+    assert_eq!(runs.len(), 6);
+    // the jitter moved the robots: the runs of one seed differ with it
+    let pair = |seed: &str| {
+        let r: Vec<&HashMap<String, String>> = runs.iter().filter(|r| r["seed"] == seed).collect();
+        (
+            r[0]["min_pair_distance"].clone(),
+            r[1]["min_pair_distance"].clone(),
+        )
+    };
+    let (a, b) = pair("1");
+    assert_ne!(a, b);
+}

@@ -329,11 +329,10 @@ pub struct Scenario {
 /// Why a scenario was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("cannot read scenario file {}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    /// (`err` is in the message, not a `source`: printed once, whichever
+    /// way the error is shown.)
+    #[error("cannot read scenario file {}: {err}; give the path of a scenario TOML file (e.g. scenarios/thesis-ch5.toml)", path.display())]
+    Io { path: PathBuf, err: std::io::Error },
     /// Not TOML, or not the shape of a scenario (unknown, missing or
     /// mistyped key).
     #[error("{}:{line}:{column}: {}{message}", path.display(), key.as_ref().map_or(String::new(), |k| format!("`{k}`: ")))]
@@ -360,9 +359,9 @@ pub enum ScenarioError {
 impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        let text = std::fs::read_to_string(path).map_err(|err| ScenarioError::Io {
             path: path.to_owned(),
-            source,
+            err,
         })?;
         Self::from_str(&text, path)
     }

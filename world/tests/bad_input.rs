@@ -1078,7 +1078,10 @@ fn clap_refuses_unknown_flags_and_wrong_values() {
         ),
         (vec!["--lost", "explode"], "is not a policy"),
         (vec!["--window", "0"], "a window is `all` or a count"),
-        (vec!["--log-every", "0"], "invalid value '0' for '--log-every"),
+        (
+            vec!["--log-every", "0"],
+            "invalid value '0' for '--log-every",
+        ),
         (
             vec!["--mode", "lockstep", "--startup-timeout", "nan"],
             "seconds must be a finite number",
@@ -1087,7 +1090,10 @@ fn clap_refuses_unknown_flags_and_wrong_values() {
             vec!["--mode", "realtime", "--margin-ms=-1"],
             "milliseconds must be a finite number",
         ),
-        (vec!["--mode", "lockstep", "--run", "bad/name"], "invalid run name"),
+        (
+            vec!["--mode", "lockstep", "--run", "bad/name"],
+            "invalid run name",
+        ),
         (
             vec!["--window", "many"],
             "invalid value 'many' for '--window",

@@ -76,6 +76,12 @@ pub struct SweepArgs {
     /// whose leader is out of everyone's reach) instead of refusing the sweep.
     #[arg(long)]
     pub allow_disconnected: bool,
+    /// Leave out the seeds whose start the scenario checks refuse (jittered
+    /// robots that overlap, a disconnected G(0), …) instead of stopping the
+    /// sweep: they are not run, not counted in the rates, and listed with
+    /// the reason in sweep.json (`skipped`).
+    #[arg(long)]
+    pub skip_invalid: bool,
 }
 
 /// A named bundle of readings (the `--reading` axis).
@@ -141,6 +147,8 @@ pub struct Sweep {
     pub combinations: Vec<Vec<String>>,
     /// (combination index, seed, scenario text), combination-major.
     pub jobs: Vec<(usize, Option<u64>, String)>,
+    /// Starts refused with `--skip-invalid`: (combination, seed, why).
+    pub skipped: Vec<(usize, Option<u64>, String)>,
     pub has_leader: bool,
 }
 
@@ -480,6 +488,7 @@ impl Sweep {
             None => vec![None],
         };
         let mut jobs = Vec::with_capacity(combinations.len() * seed_list.len());
+        let mut skipped = Vec::new();
         let mut labels = Vec::with_capacity(combinations.len());
         for (ci, c) in combinations.iter().enumerate() {
             let mut d = base.clone();
@@ -500,14 +509,26 @@ impl Sweep {
             }
             for &seed in &seed_list {
                 let t = with_seed(&d, seed);
-                resolve(&t, path, args.allow_disconnected).with_context(|| {
-                    let mut m = format!("combination {ci} ({})", what());
-                    if let Some(s) = seed {
-                        write!(m, ", seed {s}").ok();
+                match resolve(&t, path, args.allow_disconnected) {
+                    Ok(_) => jobs.push((ci, seed, t)),
+                    Err(e) if args.skip_invalid && seed.is_some() => {
+                        skipped.push((ci, seed, format!("{e:#}")));
                     }
-                    m
-                })?;
-                jobs.push((ci, seed, t));
+                    Err(e) => {
+                        let mut m = if axes.is_empty() {
+                            "the scenario".to_string()
+                        } else {
+                            format!("combination {ci} ({})", what())
+                        };
+                        if let Some(s) = seed {
+                            write!(m, ", seed {s}").ok();
+                        }
+                        if seed.is_some() {
+                            m.push_str(" (pass --skip-invalid to leave such starts out)");
+                        }
+                        return Err(e.context(m));
+                    }
+                }
             }
             labels.push(lab);
         }
@@ -517,6 +538,7 @@ impl Sweep {
             seeds,
             combinations: labels,
             jobs,
+            skipped,
             has_leader: base_sc.leader.is_some(),
         })
     }
@@ -844,6 +866,9 @@ impl Sweep {
             "seeds": self.seeds,
             "combinations": self.combinations.len(),
             "runs": self.jobs.len(),
+            "skipped": self.skipped.iter().map(|(c, s, why)| serde_json::json!({
+                "combination": c, "seed": s, "why": why,
+            })).collect::<Vec<_>>(),
         });
         std::fs::write(
             dir.join("sweep.json"),
@@ -967,6 +992,13 @@ pub fn cli(args: SweepArgs) -> Result<i32> {
             sweep.seeds.as_ref().map_or(1, |s| s.len()),
             pool.current_num_threads(),
             args.out.display()
+        );
+    }
+    if !sweep.skipped.is_empty() {
+        eprintln!(
+            "warning: {} start(s) refused and left out (--skip-invalid); the reasons are in {}",
+            sweep.skipped.len(),
+            args.out.join("sweep.json").display()
         );
     }
     Ok(0)

@@ -396,3 +396,56 @@ fn position_jitter_can_be_swept_on_the_shipped_scenarios() {
     let (a, b) = pair("1");
     assert_ne!(a, b);
 }
+
+/// A seed whose start is refused (jittered robots that overlap) stops the
+/// sweep, naming the seed, unless `--skip-invalid` leaves it out and lists it.
+#[test]
+fn refused_starts_stop_the_sweep_or_are_left_out_and_listed() {
+    let tmp = Tmp::new("skip");
+    let out = tmp.join("out");
+    let short = tmp.join("ch5.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(scenario("thesis-ch5.toml"))
+            .unwrap()
+            .replace("duration = 20.0", "duration = 0.2"),
+    )
+    .unwrap();
+    let args = [
+        short.to_str().unwrap(),
+        "--seeds",
+        "1..5",
+        "--set",
+        "random.position_jitter=0.3",
+    ];
+    let o = world()
+        .arg("sweep")
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("seed 3")
+            && err.contains("--skip-invalid")
+            && err.contains("collision at t = 0"),
+        "{err}"
+    );
+    let mut with = args.to_vec();
+    with.push("--skip-invalid");
+    sweep(&with, &out);
+    let runs = read_csv(&out.join("runs.csv"));
+    let def: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).unwrap()).unwrap();
+    let skipped = def["skipped"].as_array().unwrap();
+    assert!(!skipped.is_empty());
+    assert_eq!(runs.len() + skipped.len(), 5);
+    for s in skipped {
+        let seed = s["seed"].as_u64().unwrap().to_string();
+        assert!(runs.iter().all(|r| r["seed"] != seed), "seed {seed} ran");
+        assert!(s["why"].as_str().unwrap().contains("collision at t = 0"));
+    }
+}

@@ -337,6 +337,31 @@ fn sigint_to_the_world_ends_the_run_cleanly_and_keeps_every_step() {
 }
 
 #[test]
+fn sigint_while_the_world_waits_for_its_agents_is_a_clean_stop() {
+    let run = unique_run("sigwait");
+    let dir = TempDir::new("sigwait");
+    let out = dir.path().join("out");
+    let mut procs = Procs::default();
+    procs.spawn(
+        "world",
+        &mut world_cmd(&scenario("thesis-ch5.toml"), "lockstep", &run, &out),
+    );
+    // the world is waiting once it has claimed the output folder
+    assert!(wait_until(Duration::from_secs(30), || out
+        .join("trajectory.csv")
+        .exists()));
+    std::thread::sleep(Duration::from_millis(300));
+    procs.kill("world", libc::SIGINT);
+    let st = procs
+        .wait("world", Duration::from_secs(20))
+        .expect("the world stops");
+    assert!(st.success(), "exit {st:?}");
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert_eq!(traj.lines().count(), 1, "{traj}");
+    assert_left_nothing(&run);
+}
+
+#[test]
 fn a_second_agent_with_a_live_id_is_refused() {
     let run = unique_run("dup");
     let dir = TempDir::new("dup");

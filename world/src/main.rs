@@ -430,7 +430,18 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
                     }
                 );
             }
-            let ctl = MultiProcess::start(&world, mp, &signal::requested)?;
+            let ctl = match MultiProcess::start(&world, mp, &signal::requested) {
+                Ok(c) => c,
+                Err(_) if signal::requested() => {
+                    // Ctrl-C before the first step: a clean stop, as later on
+                    eprintln!(
+                        "world: stopped while waiting for the agents; nothing was simulated ({} holds the empty files)",
+                        a.out.display()
+                    );
+                    return Ok(0);
+                }
+                Err(e) => return Err(e),
+            };
             live = Some(ctl.live());
             (Box::new(ctl), timing.name())
         }

@@ -536,6 +536,35 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         let s = summary(&out);
         assert_eq!(s["completed"], true, "{policy}: {}", s["diverged"]);
         assert_eq!(s["events"]["agent_lost"], 1, "{policy}");
+        // noticed by the liveness checks (the pid; a 50 ms stall check),
+        // not by the 1 s pass-over for silent agents: the step of the loss
+        // waited far less than that
+        let (_, ev) = {
+            let mut rd = csv::Reader::from_path(out.join("events.csv")).unwrap();
+            let h = rd.headers().unwrap().clone();
+            (h, rd.records().map(|r| r.unwrap()).collect::<Vec<_>>())
+        };
+        let lost_at: u64 = ev.iter().find(|e| &e[2] == "agent_lost").unwrap()[0]
+            .parse()
+            .unwrap();
+        let mut rd = csv::Reader::from_path(out.join("latency.csv")).unwrap();
+        let c_wait = rd
+            .headers()
+            .unwrap()
+            .iter()
+            .position(|h| h == "wait_us")
+            .unwrap();
+        let wait_us: f64 = rd
+            .records()
+            .map(|r| r.unwrap())
+            .find(|r| r[0].parse::<u64>().unwrap() == lost_at)
+            .map(|r| r[c_wait].parse().unwrap())
+            .expect("the loss step's latency row");
+        eprintln!("{policy}: the step of the loss waited {wait_us} µs");
+        assert!(
+            wait_us < 500_000.0,
+            "{policy}: the step of the loss waited {wait_us} µs"
+        );
         let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
         let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
         let r7: Vec<&csv::StringRecord> = rows.iter().filter(|r| &r[1] == "7").collect();

@@ -8,7 +8,9 @@
 //! version, and iceoryx2 compares type name, size and alignment when a
 //! process opens a service: a process built from another layout is refused
 //! (`IncompatibleTypes`) instead of misreading the bytes. Bump
-//! [`MESSAGE_VERSION`] and the `::vN` suffixes together when a layout changes.
+//! [`MESSAGE_VERSION`] and the `::vN` suffixes together when a layout
+//! changes: a test pins every field's offset, so that a change that keeps
+//! size and alignment (fields swapped) cannot go unnoticed either.
 
 use crate::body::Body;
 use crate::control::{Gains, Law};
@@ -287,6 +289,54 @@ pub mod refusal {
 mod tests {
     use super::*;
     use crate::potential::Apf2Bound;
+
+    /// `Type(size/align): field@offset …` of a message type.
+    macro_rules! layout {
+        ($t:ty; $($f:ident),+) => {
+            format!(
+                "{}({}/{}):{}",
+                stringify!($t),
+                std::mem::size_of::<$t>(),
+                std::mem::align_of::<$t>(),
+                [$(format!(" {}@{}", stringify!($f), std::mem::offset_of!($t, $f))),+].concat()
+            )
+        };
+    }
+
+    /// The layouts of message version 1, pinned. iceoryx2 refuses a peer
+    /// whose type name, size or alignment differ, but not one whose fields
+    /// moved within the same size: if this test fails, the layout changed,
+    /// so bump [`MESSAGE_VERSION`] and every `::vN` type name, then pin the
+    /// new layout here.
+    #[test]
+    fn the_message_layouts_are_those_of_version_1() {
+        assert_eq!(MESSAGE_VERSION, 1);
+        let now = [
+            layout!(Body; p, theta, v, omega),
+            layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, _pad, apf, gains, epsilon, params),
+            layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
+                leader_broadcast, has_leader_broadcast, _pad, law),
+            layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns),
+            layout!(LeaderRequest; step, sender, command, t, t_publish_ns),
+            layout!(LeaderMsg; step, sender, pid, state, t_publish_ns),
+            layout!(RefusalMsg; id, pid, reason, _pad, t_publish_ns),
+        ];
+        let pinned = [
+            "Body(40/8): p@0 theta@16 v@24 omega@32",
+            "WireLaw(152/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 _pad@12 apf@16 gains@48 epsilon@96 params@104",
+            "NeighbourhoodHeader(256/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 _pad@100 law@104",
+            "TorqueMsg(56/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48",
+            "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",
+            "LeaderMsg(64/8): step@0 sender@8 pid@12 state@16 t_publish_ns@56",
+            "RefusalMsg(24/8): id@0 pid@4 reason@8 _pad@12 t_publish_ns@16",
+        ];
+        for (n, p) in now.iter().zip(pinned) {
+            assert_eq!(
+                n, p,
+                "message layout changed: bump MESSAGE_VERSION and the ::vN type names"
+            );
+        }
+    }
 
     #[test]
     fn law_round_trips_exactly() {

@@ -65,6 +65,28 @@ pub fn scenario(name: &str) -> PathBuf {
     workspace().join("scenarios").join(name)
 }
 
+/// The shipped scenario `name` (a 20 s run) lasting `seconds` instead,
+/// written into `dir` as `<stem>-<seconds>s.toml`.
+pub fn with_duration(name: &str, seconds: f64, dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(scenario(name))
+        .unwrap()
+        .replace("duration = 20.0", &format!("duration = {seconds:?}"));
+    let stem = name.trim_end_matches(".toml");
+    let p = dir.join(format!("{stem}-{seconds}s.toml"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The build profile of the binaries under test, for the scripts'
+/// `FLOCK_PROFILE` (so that they use these binaries and build nothing new).
+pub fn profile() -> &'static str {
+    if bins().world.to_string_lossy().contains("/release/") {
+        "release"
+    } else {
+        "debug"
+    }
+}
+
 /// A run name no other test (or test process) uses.
 pub fn unique_run(tag: &str) -> String {
     static N: AtomicU32 = AtomicU32::new(0);

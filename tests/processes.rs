@@ -292,12 +292,7 @@ fn the_world_names_the_agents_that_never_came() {
 }
 
 fn long_ch5(dir: &std::path::Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
-        .unwrap()
-        .replace("duration = 20.0", "duration = 600.0");
-    let p = dir.join("long-ch5.toml");
-    std::fs::write(&p, text).unwrap();
-    p
+    with_duration("thesis-ch5.toml", 600.0, dir)
 }
 
 #[test]
@@ -511,11 +506,7 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         let run = unique_run(policy);
         let dir = TempDir::new(policy);
         let out = dir.path().join("out");
-        let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
-            .unwrap()
-            .replace("duration = 20.0", "duration = 120.0");
-        let scen = dir.path().join("ch5.toml");
-        std::fs::write(&scen, text).unwrap();
+        let scen = with_duration("thesis-ch5.toml", 120.0, dir.path());
         let mut procs = Procs::default();
         let mut w = world_cmd(&scen, "lockstep", &run, &out);
         w.args(["--lost", policy]);
@@ -635,14 +626,7 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     // agent 10 waits for a new world of the same run
     assert!(procs.get("agent-10").try_wait().unwrap().is_none());
     let out2 = dir.path().join("out2");
-    let short = dir.path().join("short.toml");
-    std::fs::write(
-        &short,
-        std::fs::read_to_string(scenario("thesis-ch5.toml"))
-            .unwrap()
-            .replace("duration = 20.0", "duration = 1.0"),
-    )
-    .unwrap();
+    let short = with_duration("thesis-ch5.toml", 1.0, dir.path());
     procs.spawn("world2", &mut world_cmd(&short, "lockstep", &run, &out2));
     for id in 1..=9u32 {
         procs.spawn(&format!("agent2-{id}"), &mut agent_cmd(&run, id));

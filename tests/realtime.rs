@@ -63,15 +63,6 @@ fn events(out: &std::path::Path) -> Vec<(u64, String, String)> {
         .collect()
 }
 
-fn thirty_second(name: &str, dir: &std::path::Path) -> std::path::PathBuf {
-    let text = std::fs::read_to_string(scenario(name))
-        .unwrap()
-        .replace("duration = 20.0", "duration = 30.0");
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 /// Waits until the run's trajectory has reached simulated time `t`.
 fn wait_sim_time(out: &std::path::Path, t: f64) {
     let bytes_per_step = 10.0 * 120.0;
@@ -88,7 +79,7 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
     let run = unique_run("kill6");
     let dir = TempDir::new("kill6");
     let out = dir.path().join("out");
-    let scen = thirty_second("thesis-ch6.toml", dir.path());
+    let scen = with_duration("thesis-ch6.toml", 30.0, dir.path());
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "realtime", &run, &out);
     // kill robot 4's agent at ~4 s, restart it 0.3 s later
@@ -255,11 +246,6 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "realtime", &run, &out);
     wait_sim_time(&out, 0.5);
-    let profile = if bins().world.to_string_lossy().contains("/release/") {
-        "release"
-    } else {
-        "debug"
-    };
     let chaos = std::process::Command::new(workspace().join("scripts/chaos.sh"))
         .args([
             "--run",
@@ -273,7 +259,7 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
             "--seed",
             "7",
         ])
-        .env("FLOCK_PROFILE", profile)
+        .env("FLOCK_PROFILE", profile())
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&chaos.stdout);
@@ -355,11 +341,7 @@ fn a_late_torque_is_not_applied_the_robot_keeps_its_previous_one() {
     let run = unique_run("slow");
     let dir = TempDir::new("slow");
     let out = dir.path().join("out");
-    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
-        .unwrap()
-        .replace("duration = 20.0", "duration = 2.0");
-    let scen = dir.path().join("ch5-2s.toml");
-    std::fs::write(&scen, text).unwrap();
+    let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
     let mut procs = Procs::default();
     procs.spawn("world", &mut world_cmd(&scen, "realtime", &run, &out));
     for id in 1..=10u32 {
@@ -428,16 +410,7 @@ fn ctrl_c_to_spawn_sh_stops_the_flock_cleanly() {
     let run = unique_run("spawnint");
     let dir = TempDir::new("spawnint");
     let out = dir.path().join("out");
-    let text = std::fs::read_to_string(scenario("thesis-ch6.toml"))
-        .unwrap()
-        .replace("duration = 20.0", "duration = 600.0");
-    let scen = dir.path().join("long-ch6.toml");
-    std::fs::write(&scen, text).unwrap();
-    let profile = if bins().world.to_string_lossy().contains("/release/") {
-        "release"
-    } else {
-        "debug"
-    };
+    let scen = with_duration("thesis-ch6.toml", 600.0, dir.path());
     // its own process group, as a shell gives a foreground job
     let mut procs = Procs::default();
     let mut c = std::process::Command::new("setsid");
@@ -446,7 +419,7 @@ fn ctrl_c_to_spawn_sh_stops_the_flock_cleanly() {
         .args(["--mode", "realtime", "--run", &run, "--out"])
         .arg(&out)
         .args(["--", "--quiet", "--force"])
-        .env("FLOCK_PROFILE", profile)
+        .env("FLOCK_PROFILE", profile())
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null());
     let pgid = procs.spawn("spawn.sh", &mut c) as i32;

@@ -13,7 +13,7 @@
 use flock::body::Body;
 use flock::model::Torque;
 use flock_tests::*;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -21,16 +21,6 @@ static SERIAL: Mutex<()> = Mutex::new(());
 
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// A thesis scenario with another duration, written into `dir`.
-fn with_duration(name: &str, duration: f64, dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(scenario(name))
-        .unwrap()
-        .replace("duration = 20.0", &format!("duration = {duration:?}"));
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 fn csv_rows(path: &Path) -> (csv::StringRecord, Vec<csv::StringRecord>) {

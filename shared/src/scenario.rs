@@ -778,12 +778,7 @@ impl Scenario {
                 let near = pts
                     .iter()
                     .enumerate()
-                    .map(|(i, q)| {
-                        (
-                            i,
-                            ((q[0] - l.p[0]).powi(2) + (q[1] - l.p[1]).powi(2)).sqrt(),
-                        )
-                    })
+                    .map(|(i, &q)| (i, crate::grid::dist(q, l.p)))
                     .min_by(|a, b| a.1.total_cmp(&b.1));
                 if let Some((i, d)) = near.filter(|&(_, d)| d < 2.0 * r_b) {
                     return bad(

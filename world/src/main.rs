@@ -370,14 +370,7 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
     // keep the scenario beside its results (the plots read it) — unless it
     // is that very file (a run repeated in its own folder)
     let copy = a.out.join("scenario.toml");
-    let same = match (
-        std::fs::canonicalize(&a.scenario),
-        std::fs::canonicalize(&copy),
-    ) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
-    };
-    if !same {
+    if !output::same_file(&a.scenario, &copy) {
         std::fs::copy(&a.scenario, &copy)
             .with_context(|| format!("cannot copy the scenario into {}", a.out.display()))?;
     }

@@ -220,11 +220,15 @@ pub fn csv_out(path: &Path) -> Result<CsvOut> {
 /// [`csv_out`] for rows of type `T`, with the header written out at once:
 /// a run that stops before its first step still leaves files that parse.
 pub fn csv_out_headed<T: Serialize + Default>(path: &Path) -> Result<CsvOut> {
-    let file = BlockFile::create_with(path, true)?;
+    headed(BlockFile::create_with(path, true)?, &header_of::<T>()?)
+}
+
+/// A CSV writer on `file` whose `header` is on disk before any row.
+fn headed<I: AsRef<[u8]>>(file: BlockFile, header: impl IntoIterator<Item = I>) -> Result<CsvOut> {
     let mut w = csv::WriterBuilder::new()
         .has_headers(false)
         .from_writer(file.clone());
-    w.write_record(&header_of::<T>()?)?;
+    w.write_record(header)?;
     w.flush()?;
     file.write_out()?;
     Ok(CsvOut { w, file })
@@ -331,8 +335,6 @@ impl Default for LogOptions {
     }
 }
 
-/// Checks that `dir` can take a run's output: it is created if missing; an
-/// existing non-empty folder is refused unless `force`.
 /// What a run writes into its folder: `--force` removes these (and only
 /// these) first, so that nothing of an earlier run is left to be mistaken
 /// for this one's (an old `leader.csv` would be plotted into a flock
@@ -360,10 +362,9 @@ pub fn prepare_run_dir(dir: &Path, force: bool, keep: Option<&Path>) -> Result<(
     if !force {
         return Ok(());
     }
-    let keep = keep.and_then(|k| std::fs::canonicalize(k).ok());
     for f in RUN_FILES {
         let p = dir.join(f);
-        if !p.exists() || std::fs::canonicalize(&p).ok() == keep {
+        if !p.exists() || keep.is_some_and(|k| same_file(k, &p)) {
             continue;
         }
         std::fs::remove_file(&p)
@@ -377,6 +378,16 @@ pub fn prepare_run_dir(dir: &Path, force: bool, keep: Option<&Path>) -> Result<(
     Ok(())
 }
 
+/// Whether two paths name the same existing file.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+/// Checks that `dir` can take a run's output: it is created if missing; an
+/// existing non-empty folder is refused unless `force`.
 pub fn prepare_dir(dir: &Path, force: bool) -> Result<()> {
     if dir.exists() {
         if !dir.is_dir() {
@@ -531,13 +542,7 @@ impl RunOutput {
     pub fn open_events(&mut self) -> Result<()> {
         if self.events.is_none() {
             let file = BlockFile::create(&self.dir.join("events.csv"))?;
-            let mut w = csv::WriterBuilder::new()
-                .has_headers(false)
-                .from_writer(file.clone());
-            w.write_record(["step", "t", "kind", "robot", "detail"])?;
-            w.flush()?;
-            file.write_out()?;
-            self.events = Some(CsvOut { w, file });
+            self.events = Some(headed(file, ["step", "t", "kind", "robot", "detail"])?);
         }
         Ok(())
     }

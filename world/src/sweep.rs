@@ -521,10 +521,11 @@ impl Sweep {
                             format!("combination {ci} ({})", what())
                         };
                         if let Some(s) = seed {
-                            write!(m, ", seed {s}").ok();
-                        }
-                        if seed.is_some() {
-                            m.push_str(" (pass --skip-invalid to leave such starts out)");
+                            write!(
+                                m,
+                                ", seed {s} (pass --skip-invalid to leave such starts out)"
+                            )
+                            .ok();
                         }
                         return Err(e.context(m));
                     }

@@ -359,20 +359,23 @@ fn continuous_control_is_fourth_order_and_zoh_first_order() {
     assert!(c1 < z1 / 100.0, "continuous {c1:e}, zoh {z1:e}");
 }
 
+/// The chapter 5 scenario cut to `seconds`, in `tmp`.
+fn short_ch5(tmp: &Tmp, seconds: f64) -> PathBuf {
+    let p = tmp.join("ch5.toml");
+    let text = std::fs::read_to_string(scenario("thesis-ch5.toml"))
+        .unwrap()
+        .replace("duration = 20.0", &format!("duration = {seconds:?}"));
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
 /// A value that needs a seed (jittered positions) can be swept on a
 /// scenario without a `[random]` table: the seeds give it one.
 #[test]
 fn position_jitter_can_be_swept_on_the_shipped_scenarios() {
     let tmp = Tmp::new("jitter");
     let out = tmp.join("out");
-    let short = tmp.join("ch5.toml");
-    std::fs::write(
-        &short,
-        std::fs::read_to_string(scenario("thesis-ch5.toml"))
-            .unwrap()
-            .replace("duration = 20.0", "duration = 0.5"),
-    )
-    .unwrap();
+    let short = short_ch5(&tmp, 0.5);
     sweep(
         &[
             short.to_str().unwrap(),
@@ -385,16 +388,10 @@ fn position_jitter_can_be_swept_on_the_shipped_scenarios() {
     );
     let runs = read_csv(&out.join("runs.csv"));
     assert_eq!(runs.len(), 6);
-    // the jitter moved the robots: the runs of one seed differ with it
-    let pair = |seed: &str| {
-        let r: Vec<&HashMap<String, String>> = runs.iter().filter(|r| r["seed"] == seed).collect();
-        (
-            r[0]["min_pair_distance"].clone(),
-            r[1]["min_pair_distance"].clone(),
-        )
-    };
-    let (a, b) = pair("1");
-    assert_ne!(a, b);
+    // the jitter moved the robots: seed 1's two runs differ with it
+    let seed1: Vec<&HashMap<String, String>> = runs.iter().filter(|r| r["seed"] == "1").collect();
+    assert_eq!(seed1.len(), 2);
+    assert_ne!(seed1[0]["min_pair_distance"], seed1[1]["min_pair_distance"]);
 }
 
 /// A seed whose start is refused (jittered robots that overlap) stops the
@@ -403,14 +400,7 @@ fn position_jitter_can_be_swept_on_the_shipped_scenarios() {
 fn refused_starts_stop_the_sweep_or_are_left_out_and_listed() {
     let tmp = Tmp::new("skip");
     let out = tmp.join("out");
-    let short = tmp.join("ch5.toml");
-    std::fs::write(
-        &short,
-        std::fs::read_to_string(scenario("thesis-ch5.toml"))
-            .unwrap()
-            .replace("duration = 20.0", "duration = 0.2"),
-    )
-    .unwrap();
+    let short = short_ch5(&tmp, 0.2);
     let args = [
         short.to_str().unwrap(),
         "--seeds",

@@ -281,7 +281,7 @@ struct Holding {
 }
 
 impl world::Controllers for Holding {
-    fn begin_step(&mut self, w: &world::World) -> anyhow::Result<Option<Body>> {
+    fn begin_step(&mut self, w: &mut world::World) -> anyhow::Result<Option<Body>> {
         world::InProcess.begin_step(w)
     }
     fn torques(&mut self, w: &mut world::World, torques: &mut [Torque]) -> anyhow::Result<()> {

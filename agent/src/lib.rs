@@ -3,7 +3,7 @@
 //! engine, answer. Stateless between steps, so it can be killed and
 //! restarted at any moment.
 
-use flock::control::{torque, View};
+use flock::control::{command, View};
 use flock::ipc::ports::AgentPorts;
 use flock::ipc::{iox, registry, signal, IpcError, RunName};
 use flock::msg::{command, monotonic_ns, TorqueMsg, HELLO_STEP};
@@ -193,16 +193,20 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
             own: h.own,
             neighbours: sample.payload(),
             leader_broadcast: (h.has_leader_broadcast != 0).then_some(h.leader_broadcast),
+            repulsive: h.repulsive as usize,
         };
-        let tau = torque(&law, &view);
+        let c = command(&law, &view);
         let mut msg = TorqueMsg {
             step: h.step,
             sender: opts.id,
             pid: std::process::id(),
-            tau,
+            tau: c.tau,
             t_world_publish_ns: h.t_publish_ns,
             t_receive_ns,
             t_publish_ns: monotonic_ns(),
+            u_demanded: c.u_demanded,
+            safeguarded: c.safeguarded as u32,
+            _pad: 0,
         };
         if let Some(m) = opts.misbehave.filter(|m| h.step >= m.from_step) {
             match m.kind {

@@ -8,30 +8,60 @@ W=${WORLD:-target/release/world}
 S=scenarios
 O=docs/study
 
-# the study: SPEC decisions against the literal thesis, ZOH against continuous-time control
+T=${THREADS:+--threads $THREADS}
+
+# the study: SPEC decisions against the literal thesis, with and without the
+# sampled-data safeguard (safeguard.enabled = false: the law before it, the
+# previous defaults), ZOH against continuous-time control
 for c in 5 6 7; do
     $W sweep $S/thesis-ch$c.toml --seeds 1..500 --reading spec,literal \
-        --set reading.sampling=zoh,continuous --out $O/ch$c --force
+        --set safeguard.enabled=true,false \
+        --set reading.sampling=zoh,continuous --out $O/ch$c --force $T
 done
+
+# seeds the study does not use, the shipped files as they are (the defaults)
+for c in 5 6 7; do
+    $W sweep $S/thesis-ch$c.toml --seeds 1001..1500 --out $O/holdout-ch$c --force $T
+done
+
+# which part of the safeguard does what
+for c in 5 6 7; do
+    $W sweep $S/thesis-ch$c.toml --seeds 1..500 --set safeguard.max_acceleration=0,3000 \
+        --set safeguard.max_speed=0,10 --set safeguard.max_yaw_rate=0,30 \
+        --out $O/ch$c-safeguard-parts --force $T
+done
+# the clamp's level, and the mechanisms tried and not taken (repulsive-only
+# β-agents, a cap on the consensus step gain)
+for c in 5 6 7; do
+    $W sweep $S/thesis-ch$c.toml --seeds 1..500 \
+        --set safeguard.max_acceleration=300,1000,3000,10000 \
+        --out $O/ch$c-clamp --force $T
+done
+$W sweep $S/thesis-ch7.toml --seeds 1..500 --set safeguard.beta=potential,repulsive \
+    --set safeguard.consensus_step_gain=0,1 --out $O/ch7-alternatives --force $T
+
+# the sweeps below study the thesis's law itself: without the safeguard
+NO_SG="--set safeguard.enabled=false"
 
 # what the step size does (SPEC decisions)
 $W sweep $S/thesis-ch6.toml --seeds 1..500 --set step=0.01,0.005,0.0025 \
-    --set reading.sampling=zoh,continuous --out $O/ch6-step --force
+    --set reading.sampling=zoh,continuous $NO_SG --out $O/ch6-step --force $T
 $W sweep $S/thesis-ch7.toml --seeds 1..500 --set step=0.01,0.005,0.0025 \
-    --set reading.sampling=zoh,continuous --out $O/ch7-step --force
+    --set reading.sampling=zoh,continuous $NO_SG --out $O/ch7-step --force $T
 $W sweep $S/thesis-ch7.toml --seeds 1..150 --set step=0.0025,0.001,0.0005 \
-    --set reading.sampling=zoh,continuous --out $O/ch7-step-fine --force
+    --set reading.sampling=zoh,continuous $NO_SG --out $O/ch7-step-fine --force $T
 
 # slow consensus or none: a longer run
 $W sweep $S/thesis-ch5.toml --seeds 1..500 --set duration=20,60 \
-    --set reading.sampling=zoh,continuous --out $O/ch5-duration --force
+    --set reading.sampling=zoh,continuous $NO_SG --out $O/ch5-duration --force $T
 
 # which part of the literal reading does what
 for c in 5 6; do
     $W sweep $S/thesis-ch$c.toml --seeds 1..500 --set links.hysteresis=0.3,0 \
         --set apf.argument=euclidean,sigma --set reading.heading_wrap=true,false \
-        --out $O/ch$c-literal-parts --force
+        $NO_SG --out $O/ch$c-literal-parts --force $T
 done
 $W sweep $S/thesis-ch7.toml --seeds 1..250 --set links.hysteresis=0.3,0 \
     --set apf.bound=sigma,metres --set reading.heading_wrap=true,false \
-    --set reading.navigation_degree_factor=false,true --out $O/ch7-literal-parts --force
+    --set reading.navigation_degree_factor=false,true $NO_SG \
+    --out $O/ch7-literal-parts --force $T

@@ -10,6 +10,7 @@ use crate::body::Body;
 use crate::model::{computed_torque, Torque};
 use crate::params::RobotParams;
 use crate::potential::Apf;
+pub use crate::safeguard::Safeguard;
 use crate::sigma::sigma_norm;
 use serde::{Deserialize, Serialize};
 
@@ -69,6 +70,21 @@ pub struct Law {
     pub navigation_degree_factor: bool,
     /// The robot's own parameters, for computed torque (5-2).
     pub params: RobotParams,
+    /// The sampled-data safeguard (docs/model.md §9); [`Safeguard::OFF`]
+    /// is the law as the thesis writes it.
+    pub safeguard: Safeguard,
+}
+
+/// What the control law computed for one robot at one step, with what it
+/// demanded before the safeguard (for the run's report).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// The wheel torques [τ_R, τ_L] to apply \[N·m\].
+    pub tau: Torque,
+    /// u_i as the law demanded it, before any clamp.
+    pub u_demanded: [f64; 2],
+    /// Whether any part of the safeguard changed the torque.
+    pub safeguarded: bool,
 }
 
 /// What robot i sees at step k.
@@ -80,19 +96,34 @@ pub struct View<'a> {
     pub neighbours: &'a [Body],
     /// The leader's broadcast position p_0 (algorithm 3 only).
     pub leader_broadcast: Option<[f64; 2]>,
+    /// How many of the neighbours, at the end of the list, act by their
+    /// repulsion only (β-agents the world marks so: a lost robot's always,
+    /// an obstacle's under `safeguard.beta = "repulsive"`).
+    pub repulsive: usize,
 }
 
-/// Desired pseudo-acceleration u_i = [u_1i, u_2i] = v̇_p,i, (5-5)/(6-4)/(7-3).
-pub fn acceleration(law: &Law, view: &View) -> [f64; 2] {
+/// Desired pseudo-acceleration u_i = [u_1i, u_2i] = v̇_p,i, (5-5)/(6-4)/(7-3),
+/// with the safeguard's β-agent and degree rules but without its clamp;
+/// the second value says whether those rules changed anything.
+fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
     let me = view.own;
+    let sg = &law.safeguard;
     let (sin, cos) = me.theta.sin_cos();
     let t = [cos, sin];
     let n = [-sin, cos];
     let mut g = [0.0, 0.0];
     let (mut cv, mut cw, mut cth, mut degree) = (0.0, 0.0, 0.0, 0.0);
-    for nb in view.neighbours {
+    let mut acted = false;
+    let first_repulsive = view.neighbours.len() - view.repulsive.min(view.neighbours.len());
+    for (j, nb) in view.neighbours.iter().enumerate() {
         let p_ij = [me.p[0] - nb.p[0], me.p[1] - nb.p[1]];
-        let grad = law.apf.gradient(p_ij);
+        let grad = if j >= first_repulsive {
+            let (grad, attracting) = law.apf.repulsive_gradient(p_ij);
+            acted |= attracting;
+            grad
+        } else {
+            law.apf.gradient(p_ij)
+        };
         g[0] += grad[0];
         g[1] += grad[1];
         let a = sigma_norm(p_ij, law.epsilon);
@@ -101,6 +132,14 @@ pub fn acceleration(law: &Law, view: &View) -> [f64; 2] {
         cw += a * (me.omega - nb.omega);
         let dth = me.theta - nb.theta;
         cth += a * if law.heading_wrap { wrap(dth) } else { dth };
+    }
+    if degree > sg.max_degree {
+        // scale every consensus weight of robot i by the same factor
+        let s = sg.max_degree / degree;
+        cv *= s;
+        cw *= s;
+        cth *= s;
+        acted = true;
     }
     let k = &law.gains;
     let mut u1 = -k.gamma_phi * (g[0] * t[0] + g[1] * t[1]) - k.gamma_v * cv;
@@ -116,14 +155,33 @@ pub fn acceleration(law: &Law, view: &View) -> [f64; 2] {
         u1 -= k.gamma_rt * f * (e[0] * t[0] + e[1] * t[1]);
         u2 -= k.gamma_rn * f * (e[0] * n[0] + e[1] * n[1]);
     }
-    [u1, u2]
+    ([u1, u2], acted)
+}
+
+/// Pseudo-acceleration u_i = v̇_p,i that robot i is driven with:
+/// (5-5)/(6-4)/(7-3) under the safeguard (with [`Safeguard::OFF`], the
+/// thesis's law itself).
+pub fn acceleration(law: &Law, view: &View) -> [f64; 2] {
+    let (u, _) = demanded(law, view);
+    law.safeguard.limit(u, view.own.v, view.own.omega).0
+}
+
+/// The whole command of robot i: torques τ_i = B̃⁻¹ (M̃ u_i + Ṽ(ω_i) v_p,i),
+/// (5-2), with u_i from [`acceleration`], and what the law demanded.
+pub fn command(law: &Law, view: &View) -> Command {
+    let (u_demanded, acted) = demanded(law, view);
+    let (u, clamped) = law.safeguard.limit(u_demanded, view.own.v, view.own.omega);
+    Command {
+        tau: computed_torque(u, view.own.v, view.own.omega, &law.params),
+        u_demanded,
+        safeguarded: acted || clamped,
+    }
 }
 
 /// Wheel torques τ_i = B̃⁻¹ (M̃ u_i + Ṽ(ω_i) v_p,i), (5-2) with u_i from
 /// [`acceleration`].
 pub fn torque(law: &Law, view: &View) -> Torque {
-    let u = acceleration(law, view);
-    computed_torque(u, view.own.v, view.own.omega, &law.params)
+    command(law, view).tau
 }
 
 #[cfg(test)]
@@ -146,6 +204,7 @@ mod tests {
             heading_wrap: true,
             navigation_degree_factor: false,
             params: RobotParams::default(),
+            safeguard: Safeguard::OFF,
         }
     }
 
@@ -155,6 +214,7 @@ mod tests {
             own: Body::default(),
             neighbours: &[],
             leader_broadcast: None,
+            repulsive: 0,
         };
         assert_eq!(acceleration(&law(), &v), [0.0, 0.0]);
         assert_eq!(torque(&law(), &v), [0.0, 0.0]);
@@ -172,6 +232,7 @@ mod tests {
             own: Body::default(),
             neighbours: &nb,
             leader_broadcast: None,
+            repulsive: 0,
         };
         let u = acceleration(&law(), &v);
         assert!(u[0] > 0.0, "speeds up towards the neighbour's speed");
@@ -197,6 +258,7 @@ mod tests {
             own,
             neighbours: &nb,
             leader_broadcast: None,
+            repulsive: 0,
         };
         let mut l = law();
         l.gains.gamma_phi = 0.0;
@@ -219,6 +281,7 @@ mod tests {
             own,
             neighbours: &nb,
             leader_broadcast: Some([-1.0, 0.0]),
+            repulsive: 0,
         };
         let u = acceleration(&l, &v);
         assert!((u[0] - (-15.0)).abs() < 1e-12, "{u:?}");
@@ -226,5 +289,103 @@ mod tests {
         let deg = sigma_norm([-2.0, 0.0], 0.2);
         let u2 = acceleration(&l, &v);
         assert!((u2[0] - (-15.0 * deg)).abs() < 1e-12);
+    }
+
+    /// A law whose potential term matters: APF-2, and a neighbour near R_s
+    /// where its pole is (the case the safeguard is for).
+    fn apf2_law(safeguard: Safeguard) -> Law {
+        let mut l = law();
+        l.apf = Apf::apf2(3.0, 0.2, crate::potential::Apf2Bound::Sigma);
+        l.safeguard = safeguard;
+        l
+    }
+
+    fn near_r_s() -> [Body; 1] {
+        [Body {
+            p: [2.99999, 0.0],
+            ..Default::default()
+        }]
+    }
+
+    #[test]
+    fn the_clamp_bounds_what_the_pole_demands_and_says_so() {
+        let nb = near_r_s();
+        let v = View {
+            own: Body::default(),
+            neighbours: &nb,
+            leader_broadcast: None,
+            repulsive: 0,
+        };
+        let free = command(&apf2_law(Safeguard::OFF), &v);
+        assert!(free.u_demanded[0] > 3000.0, "{free:?}");
+        assert!(!free.safeguarded);
+        let sg = Safeguard {
+            max_acceleration: 3000.0,
+            ..Safeguard::OFF
+        };
+        let c = command(&apf2_law(sg), &v);
+        assert!(c.safeguarded);
+        assert_eq!(c.u_demanded, free.u_demanded, "the demand is reported unclamped");
+        assert_eq!(acceleration(&apf2_law(sg), &v)[0], 3000.0);
+        assert!(c.tau[0].abs() < free.tau[0].abs());
+        // where the law demands little, the clamp changes nothing, to the bit
+        let calm = [Body {
+            p: [1.5, 0.3],
+            v: 0.2,
+            ..Default::default()
+        }];
+        let v2 = View {
+            neighbours: &calm,
+            ..v
+        };
+        let a = command(&apf2_law(sg), &v2);
+        assert!(!a.safeguarded);
+        assert_eq!(a.tau, command(&apf2_law(Safeguard::OFF), &v2).tau);
+    }
+
+    #[test]
+    fn the_speed_limits_stop_one_held_step_short_of_the_top_speed() {
+        let sg = Safeguard {
+            max_velocity: [10.0, 30.0],
+            h: 0.01,
+            ..Safeguard::OFF
+        };
+        let (u, acted) = sg.limit([500.0, -5000.0], 9.0, -29.0);
+        assert!(acted);
+        assert!((9.0 + 0.01 * u[0] - 10.0).abs() < 1e-12, "{u:?}");
+        assert!((-29.0 + 0.01 * u[1] + 30.0).abs() < 1e-12, "{u:?}");
+        // braking from above the limit is never held back
+        let (u, _) = sg.limit([-50.0, 50.0], 12.0, -31.0);
+        assert_eq!(u, [-50.0, 50.0]);
+        // and a NaN demand stays NaN, for the world's guard to see
+        let (u, _) = sg.limit([f64::NAN, 0.0], 0.0, 0.0);
+        assert!(u[0].is_nan());
+    }
+
+    #[test]
+    fn repulsive_neighbours_push_but_never_pull() {
+        let nb = near_r_s();
+        let l = apf2_law(Safeguard::OFF);
+        let at = |repulsive: usize, nb: &[Body]| {
+            let v = View {
+                own: Body::default(),
+                neighbours: nb,
+                leader_broadcast: None,
+                repulsive,
+            };
+            command(&l, &v)
+        };
+        // far: APF-2 attracts (u_1 > 0 towards the neighbour at +x); repulsive-only drops it
+        assert!(at(0, &nb).u_demanded[0] > 0.0);
+        let c = at(1, &nb);
+        assert_eq!(c.u_demanded, [0.0, 0.0]);
+        assert!(c.safeguarded, "dropping an attraction is the safeguard acting");
+        // close: the repulsion is kept whole
+        let close = [Body {
+            p: [0.5, 0.0],
+            ..Default::default()
+        }];
+        assert!(at(1, &close).u_demanded[0] < 0.0);
+        assert_eq!(at(1, &close).u_demanded, at(0, &close).u_demanded);
     }
 }

@@ -19,6 +19,7 @@ pub mod msg;
 pub mod params;
 pub mod potential;
 pub mod random;
+pub mod safeguard;
 pub mod scenario;
 pub mod sigma;
 

@@ -13,13 +13,13 @@
 //! size and alignment (fields swapped) cannot go unnoticed either.
 
 use crate::body::Body;
-use crate::control::{Gains, Law};
+use crate::control::{Gains, Law, Safeguard};
 use crate::params::RobotParams;
 use crate::potential::{Apf, Apf1Argument};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layouts below.
-pub const MESSAGE_VERSION: u32 = 1;
+pub const MESSAGE_VERSION: u32 = 2;
 
 /// Sender id of the world.
 pub const WORLD_ID: u32 = 0;
@@ -72,7 +72,7 @@ pub fn sleep_until_ns(t: u64) {
 /// The control law's parameters as plain data, so that an agent needs
 /// nothing but its id and the run name (and is restartable at any moment).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::WireLaw::v1")]
+#[type_name("flock::WireLaw::v2")]
 #[repr(C)]
 pub struct WireLaw {
     /// 1: APF-1 on the distance, 2: APF-1 on the σ-norm, 3: APF-2.
@@ -87,6 +87,12 @@ pub struct WireLaw {
     pub epsilon: f64,
     /// m, I, I_w, L, R, d.
     pub params: [f64; 6],
+    /// The safeguard's clamp of u and its bound of Σ a_ij (∞ = off).
+    pub max_acceleration: f64,
+    pub max_degree: f64,
+    /// The safeguard's speed limits v_max, ω_max (∞ = off) and its h.
+    pub max_velocity: [f64; 2],
+    pub h: f64,
 }
 
 impl From<&Law> for WireLaw {
@@ -132,6 +138,10 @@ impl From<&Law> for WireLaw {
                 p.wheel_radius,
                 p.d,
             ],
+            max_acceleration: l.safeguard.max_acceleration,
+            max_degree: l.safeguard.max_degree,
+            max_velocity: l.safeguard.max_velocity,
+            h: l.safeguard.h,
         }
     }
 }
@@ -182,6 +192,14 @@ impl WireLaw {
                 d: p[5],
                 r_b: None,
             },
+            safeguard: Safeguard {
+                max_acceleration: self.max_acceleration,
+                // the world applies it, through the neighbourhood's count
+                repulsive_beta: false,
+                max_degree: self.max_degree,
+                max_velocity: self.max_velocity,
+                h: self.h,
+            },
         })
     }
 }
@@ -189,7 +207,7 @@ impl WireLaw {
 /// Header of a neighbourhood message (world → agent i); the payload is the
 /// slice of `count` neighbour [`Body`]s, in the world's order.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::NeighbourhoodHeader::v1")]
+#[type_name("flock::NeighbourhoodHeader::v2")]
 #[repr(C)]
 pub struct NeighbourhoodHeader {
     pub step: u64,
@@ -210,13 +228,15 @@ pub struct NeighbourhoodHeader {
     /// Leader broadcast p_0 (valid when `has_leader_broadcast` ≠ 0).
     pub leader_broadcast: [f64; 2],
     pub has_leader_broadcast: u32,
-    pub _pad: u32,
+    /// How many neighbours, at the end of the payload, act by their
+    /// repulsion only ([`crate::control::View::repulsive`]).
+    pub repulsive: u32,
     pub law: WireLaw,
 }
 
 /// Torque message (agent i → world) for one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::TorqueMsg::v1")]
+#[type_name("flock::TorqueMsg::v2")]
 #[repr(C)]
 pub struct TorqueMsg {
     /// The step whose neighbourhood this torque answers.
@@ -233,11 +253,16 @@ pub struct TorqueMsg {
     pub t_receive_ns: u64,
     /// When the agent published this torque \[ns\].
     pub t_publish_ns: u64,
+    /// u_i as the law demanded it, before the safeguard's clamp.
+    pub u_demanded: [f64; 2],
+    /// 1 when the safeguard changed this torque, else 0.
+    pub safeguarded: u32,
+    pub _pad: u32,
 }
 
 /// Request to the leader process (world → leader).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::LeaderRequest::v1")]
+#[type_name("flock::LeaderRequest::v2")]
 #[repr(C)]
 pub struct LeaderRequest {
     pub step: u64,
@@ -250,7 +275,7 @@ pub struct LeaderRequest {
 
 /// The leader's state for a step (leader → world).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::LeaderMsg::v1")]
+#[type_name("flock::LeaderMsg::v2")]
 #[repr(C)]
 pub struct LeaderMsg {
     pub step: u64,
@@ -265,7 +290,7 @@ pub struct LeaderMsg {
 /// A process that was refused tells the world so (agent → world), so that
 /// the refusal is counted and logged where the run is.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::RefusalMsg::v1")]
+#[type_name("flock::RefusalMsg::v2")]
 #[repr(C)]
 pub struct RefusalMsg {
     /// The robot id it claimed.
@@ -309,23 +334,25 @@ mod tests {
     /// so bump [`MESSAGE_VERSION`] and every `::vN` type name, then pin the
     /// new layout here.
     #[test]
-    fn the_message_layouts_are_those_of_version_1() {
-        assert_eq!(MESSAGE_VERSION, 1);
+    fn the_message_layouts_are_those_of_version_2() {
+        assert_eq!(MESSAGE_VERSION, 2);
         let now = [
             layout!(Body; p, theta, v, omega),
-            layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, _pad, apf, gains, epsilon, params),
+            layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, _pad, apf, gains, epsilon, params,
+                max_acceleration, max_degree, max_velocity, h),
             layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
-                leader_broadcast, has_leader_broadcast, _pad, law),
-            layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns),
+                leader_broadcast, has_leader_broadcast, repulsive, law),
+            layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns,
+                u_demanded, safeguarded, _pad),
             layout!(LeaderRequest; step, sender, command, t, t_publish_ns),
             layout!(LeaderMsg; step, sender, pid, state, t_publish_ns),
             layout!(RefusalMsg; id, pid, reason, _pad, t_publish_ns),
         ];
         let pinned = [
             "Body(40/8): p@0 theta@16 v@24 omega@32",
-            "WireLaw(152/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 _pad@12 apf@16 gains@48 epsilon@96 params@104",
-            "NeighbourhoodHeader(256/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 _pad@100 law@104",
-            "TorqueMsg(56/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48",
+            "WireLaw(192/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 _pad@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184",
+            "NeighbourhoodHeader(296/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 law@104",
+            "TorqueMsg(80/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 _pad@76",
             "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",
             "LeaderMsg(64/8): step@0 sender@8 pid@12 state@16 t_publish_ns@56",
             "RefusalMsg(24/8): id@0 pid@4 reason@8 _pad@12 t_publish_ns@16",
@@ -360,6 +387,13 @@ mod tests {
                 heading_wrap: true,
                 navigation_degree_factor: true,
                 params: RobotParams::default(),
+                safeguard: Safeguard {
+                    max_acceleration: 1000.0,
+                    repulsive_beta: false,
+                    max_degree: f64::INFINITY,
+                    max_velocity: [10.0, f64::INFINITY],
+                    h: 0.01,
+                },
             };
             assert_eq!(WireLaw::from(&law).to_law().unwrap(), law);
         }

@@ -141,6 +141,19 @@ impl Apf {
         }
     }
 
+    /// The repulsive part of ∂φ/∂p_i: the gradient where φ′ < 0 (the
+    /// potential pushes i away from j), zero where φ′ ≥ 0; the flag says
+    /// whether an attraction was dropped. For neighbours that should only
+    /// be avoided (β-agents, docs/model.md §9).
+    pub fn repulsive_gradient(&self, p_ij: [f64; 2]) -> ([f64; 2], bool) {
+        let x = self.argument(p_ij);
+        if self.dphi(x) > 0.0 {
+            ([0.0, 0.0], true)
+        } else {
+            (self.gradient(p_ij), false)
+        }
+    }
+
     /// The minimum of APF-1, `x₀ = √((R² + r²)/2)`, in the units of its argument.
     pub fn apf1_minimum(&self) -> Option<f64> {
         match *self {

@@ -12,6 +12,7 @@ use crate::model::RobotState;
 use crate::params::RobotParams;
 use crate::potential::{Apf, Apf1Argument, Apf2Bound};
 use crate::random::SplitMix64;
+use crate::safeguard::SafeguardCfg;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -61,6 +62,9 @@ pub struct ScenarioFile {
     pub reading: Reading,
     #[serde(default)]
     pub guard: Guard,
+    /// The sampled-data safeguard (docs/model.md §9).
+    #[serde(default)]
+    pub safeguard: SafeguardCfg,
     #[serde(default)]
     pub random: Option<RandomCfg>,
     #[serde(default)]
@@ -79,9 +83,13 @@ pub struct ScenarioFile {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum LostPolicy {
-    /// The world applies a torque that brings the robot to rest (a motor
-    /// controller's watchdog); it stays a body the others sense.
+    /// **[default]** The robot brakes to rest (as `brake`) and the others
+    /// see it by range only, as an obstacle disc of radius r_b through a
+    /// β-agent: its links are dropped (docs/model.md §9).
     #[default]
+    Obstacle,
+    /// The world applies a torque that brings the robot to rest (a motor
+    /// controller's watchdog); it stays a linked robot the others sense.
     Brake,
     /// Zero torque: it drifts on.
     Coast,
@@ -108,7 +116,7 @@ fn half() -> f64 {
 impl Default for ProcessesCfg {
     fn default() -> Self {
         Self {
-            lost: LostPolicy::Brake,
+            lost: LostPolicy::Obstacle,
             brake_time: 0.5,
         }
     }
@@ -466,6 +474,7 @@ impl Scenario {
                 return bad(k, format!("must be ≥ 0 and finite, got {v}"));
             }
         }
+        let safeguard = file.safeguard.resolve(file.step, g.gamma_v, g.gamma_omega)?;
         positive!("processes.brake_time", file.processes.brake_time);
         positive!("guard.max_speed", file.guard.max_speed);
         positive!("guard.max_yaw_rate", file.guard.max_yaw_rate);
@@ -819,6 +828,7 @@ impl Scenario {
             heading_wrap: file.reading.heading_wrap,
             navigation_degree_factor: file.reading.navigation_degree_factor,
             params: p,
+            safeguard,
         };
         Ok(Scenario {
             name: file

@@ -29,7 +29,11 @@ pub enum NeighbourKind {
     Leader,
     /// The β-agent of obstacle k.
     Beta(u32),
+    /// The β-agent of robot j's body, a robot whose controller is lost and
+    /// that the others see by range only, as an obstacle disc of radius r_b.
+    LostRobot(u32),
 }
+
 
 /// Every robot's neighbourhood at one step, stored flat.
 #[derive(Debug, Clone, Default)]
@@ -46,12 +50,47 @@ impl Neighbourhoods {
     pub fn kinds(&self, i: usize) -> &[NeighbourKind] {
         &self.kinds[self.offsets[i]..self.offsets[i + 1]]
     }
+    /// How many of robot i's last neighbours act by repulsion only: the
+    /// lost robots' β-agents, and the obstacles' too when `obstacles` is set.
+    pub fn repulsive(&self, i: usize, obstacles: bool) -> usize {
+        self.kinds(i)
+            .iter()
+            .rev()
+            .take_while(|k| match k {
+                NeighbourKind::LostRobot(_) => true,
+                NeighbourKind::Beta(_) => obstacles,
+                _ => false,
+            })
+            .count()
+    }
     pub fn max_len(&self) -> usize {
         self.offsets
             .windows(2)
             .map(|w| w[1] - w[0])
             .max()
             .unwrap_or(0)
+    }
+}
+
+/// What robot i's control law demanded at the current step, as its
+/// controller reported it (for the run's report: peaks, safeguard steps).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Demand {
+    /// u_i before the safeguard's clamp.
+    pub u: [f64; 2],
+    /// Whether the safeguard changed the torque.
+    pub safeguarded: bool,
+    /// Whether a controller reported it at this step (not a held torque).
+    pub fresh: bool,
+}
+
+impl Demand {
+    pub fn of(c: &flock::control::Command) -> Self {
+        Demand {
+            u: c.u_demanded,
+            safeguarded: c.safeguarded,
+            fresh: true,
+        }
     }
 }
 
@@ -94,11 +133,18 @@ pub struct World {
     pub robots: Vec<RobotState>,
     /// Whether robot i is still part of the world.
     pub active: Vec<bool>,
+    /// Whether robot i, still in the world, has lost its controller and is
+    /// seen by the others as an obstacle (lost-agent policy `obstacle`): it
+    /// keeps no link, has no neighbourhood, and leaves the flock's metrics
+    /// (it still counts in collisions and the minimum distance).
+    pub as_obstacle: Vec<bool>,
     pub links: Links,
     /// The leader's state at t_k, when the scenario has one.
     pub leader: Option<Body>,
     /// Edges of G(0), for the "every initial edge kept" metric.
     pub initial_edges: Vec<(usize, usize)>,
+    /// What each controller's law demanded at t_k (reset by [`World::sense`]).
+    pub demand: Vec<Demand>,
     nb: Neighbourhoods,
     points: Vec<[f64; 2]>,
     sensed: bool,
@@ -112,9 +158,11 @@ impl World {
         World {
             k: 0,
             active: vec![true; n],
+            as_obstacle: vec![false; n],
             links: Links::default(),
             leader,
             initial_edges: Vec::new(),
+            demand: vec![Demand::default(); n],
             nb: Neighbourhoods::default(),
             points: robots.iter().map(|r| r.p()).collect(),
             robots,
@@ -125,6 +173,12 @@ impl World {
 
     pub fn n(&self) -> usize {
         self.robots.len()
+    }
+
+    /// Whether robot i is a member of the flock: in the world and
+    /// controlled (or, once lost, not turned into an obstacle).
+    pub fn member(&self, i: usize) -> bool {
+        self.active[i] && !self.as_obstacle[i]
     }
 
     /// Simulated time t_k.
@@ -150,12 +204,15 @@ impl World {
 
     /// Step 1: update the links at t_k and build every neighbourhood.
     /// `pair` sees every robot pair closer than R_s (for the metrics).
-    pub fn sense(&mut self, pair: impl FnMut(usize, usize, f64)) {
+    pub fn sense(&mut self, mut pair: impl FnMut(usize, usize, f64)) {
         for (p, r) in self.points.iter_mut().zip(&self.robots) {
             *p = r.p();
         }
-        let active = &self.active;
-        let act = |i: usize| active[i];
+        for d in &mut self.demand {
+            d.fresh = false;
+        }
+        let (active, obstacle) = (&self.active, &self.as_obstacle);
+        let act = |i: usize| active[i] && !obstacle[i];
         if !self.sensed {
             let sc = &self.scenario;
             // t = 0: every pair closer than R_s is linked
@@ -163,10 +220,24 @@ impl World {
             self.initial_edges = self.links.edges().collect();
             self.links
                 .grid()
-                .for_each_pair_within(&self.points, sc.r_s, pair);
+                .for_each_pair_within(&self.points, sc.r_s, &mut pair);
             self.sensed = true;
         } else {
-            self.links.update(&self.points, act, pair);
+            self.links.update(&self.points, act, &mut pair);
+        }
+        // robots seen as obstacles are still bodies: their pairs too
+        let r_s = self.scenario.r_s;
+        for l in (0..self.n()).filter(|&l| self.active[l] && self.as_obstacle[l]) {
+            for i in (0..self.n()).filter(|&i| i != l && self.active[i]) {
+                // each pair of two lost robots once
+                if self.as_obstacle[i] && i < l {
+                    continue;
+                }
+                let d = dist(self.points[i], self.points[l]);
+                if d < r_s {
+                    pair(i.min(l), i.max(l), d);
+                }
+            }
         }
         self.build_neighbourhoods();
     }
@@ -179,8 +250,12 @@ impl World {
         nb.kinds.clear();
         nb.offsets.push(0);
         let leader_seen = sc.algorithm.has_leader();
+        let lost: Vec<usize> = (0..self.robots.len())
+            .filter(|&l| self.active[l] && self.as_obstacle[l])
+            .collect();
+        let r_b = sc.params.body_radius();
         for i in 0..self.robots.len() {
-            if self.active[i] {
+            if self.active[i] && !self.as_obstacle[i] {
                 let me = &self.robots[i];
                 // order: linked robots by index, the leader, the β-agents
                 for &j in self.links.neighbours(i) {
@@ -200,6 +275,17 @@ impl World {
                         nb.kinds.push(NeighbourKind::Beta(k as u32));
                     }
                 }
+                for &l in &lost {
+                    let disc = Obstacle {
+                        centre: self.robots[l].p(),
+                        radius: r_b,
+                    };
+                    let b = disc.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
+                    if dist(me.p(), b.p) < sc.r_s {
+                        nb.bodies.push(b);
+                        nb.kinds.push(NeighbourKind::LostRobot(l as u32));
+                    }
+                }
             }
             nb.offsets.push(nb.bodies.len());
         }
@@ -209,12 +295,18 @@ impl World {
         &self.nb
     }
 
+    /// How many of robot i's last neighbours act by repulsion only.
+    pub fn repulsive(&self, i: usize) -> usize {
+        self.nb.repulsive(i, self.scenario.law.safeguard.repulsive_beta)
+    }
+
     /// What robot i sees at t_k (valid after [`World::sense`]).
     pub fn view(&self, i: usize) -> View<'_> {
         View {
             own: Body::of_robot(&self.robots[i]),
             neighbours: self.nb.bodies(i),
             leader_broadcast: self.leader_broadcast(),
+            repulsive: self.repulsive(i),
         }
     }
 
@@ -436,12 +528,18 @@ impl World {
                         NeighbourKind::Beta(k) => {
                             sc.obstacles[k as usize].beta_agent(me, d, sc.reading.beta_velocity)
                         }
+                        NeighbourKind::LostRobot(l) => Obstacle {
+                            centre: states[l as usize].p(),
+                            radius: sc.params.body_radius(),
+                        }
+                        .beta_agent(me, d, sc.reading.beta_velocity),
                     });
                 }
                 let view = View {
                     own: Body::of_robot(me),
                     neighbours: buf,
                     leader_broadcast: broadcast,
+                    repulsive: self.repulsive(i),
                 };
                 derivative(me, torque(&sc.law, &view), &sc.params)
             })

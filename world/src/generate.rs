@@ -45,6 +45,16 @@ fn parse_algorithm(s: &str) -> Result<Algorithm, String> {
     }
 }
 
+/// γ_rt, γ_rn of a generated obstacle lattice of `n` robots: the thesis's
+/// 15 and 10, at most 30/N each. Every robot's navigation term pulls it
+/// towards the same broadcast p_0 (7-3), so the pull on a flock grows with
+/// its size and, at the thesis's gains, crushes lattices of 49 robots and
+/// more into collisions (docs/study.md, "Generated lattices").
+pub fn navigation_gains(n: u32) -> (f64, f64) {
+    let cap = 30.0 / f64::from(n.max(1));
+    (15.0f64.min(cap), 10.0f64.min(cap))
+}
+
 /// The scenario file's text.
 pub fn lattice_toml(o: &LatticeOptions) -> String {
     let side = (o.n as f64).sqrt().ceil();
@@ -81,7 +91,14 @@ pub fn lattice_toml(o: &LatticeOptions) -> String {
     .ok();
     s.push_str("[robot]\n\n[network]\nR_s = 3.0\nepsilon = 0.2\n\n[links]\nhysteresis = 0.3\n\n");
     match o.algorithm {
-        Algorithm::Obstacle => s.push_str("[apf]\nkind = \"apf2\"\n\n[gains]\ngamma_phi = 1.0\ngamma_v = 5.0\ngamma_omega = 5.0\ngamma_theta = 15.0\ngamma_rt = 15.0\ngamma_rn = 10.0\n\n"),
+        Algorithm::Obstacle => {
+            let (rt, rn) = navigation_gains(o.n);
+            writeln!(
+                s,
+                "[apf]\nkind = \"apf2\"\n\n# navigation gains scaled to the flock: every robot is pulled towards\n# the one point p_0, so a big flock's pull adds up (docs/study.md)\n[gains]\ngamma_phi = 1.0\ngamma_v = 5.0\ngamma_omega = 5.0\ngamma_theta = 15.0\ngamma_rt = {rt:?}\ngamma_rn = {rn:?}\n"
+            )
+            .ok();
+        }
         Algorithm::Leader => s.push_str("[apf]\nkind = \"apf1\"\nr_t = 0.05\nQ = 20000.0\n\n[gains]\ngamma_phi = 1.0\ngamma_v = 5.0\ngamma_omega = 5.0\ngamma_theta = 10.0\n\n"),
         Algorithm::Flocking => s.push_str("[apf]\nkind = \"apf1\"\nr_t = 0.05\nQ = 20000.0\n\n[gains]\ngamma_phi = 1.0\ngamma_v = 2.0\ngamma_omega = 2.0\ngamma_theta = 2.0\n\n"),
     }

@@ -139,8 +139,10 @@ struct RunArgs {
     /// Draw the figures into <out>/figures/ at the end.
     #[arg(long)]
     plot: bool,
-    /// What happens to a robot whose agent is gone: brake (rest), coast
-    /// (zero torque) or remove; default: the scenario's `processes.lost`.
+    /// What happens to a robot whose agent is gone: obstacle (brakes to rest
+    /// and the others see it by range only, as an obstacle; its links are
+    /// dropped), brake (rest, still linked), coast (zero torque) or remove;
+    /// default: the scenario's `processes.lost` (itself `obstacle` by default).
     #[arg(long, value_parser = parse_lost)]
     lost: Option<LostPolicy>,
     /// Realtime: milliseconds kept free at the end of each period for the
@@ -175,10 +177,13 @@ impl run::Progress for LiveBar {
 
 fn parse_lost(s: &str) -> Result<LostPolicy, String> {
     match s {
+        "obstacle" => Ok(LostPolicy::Obstacle),
         "brake" => Ok(LostPolicy::Brake),
         "coast" => Ok(LostPolicy::Coast),
         "remove" => Ok(LostPolicy::Remove),
-        _ => Err(format!("`{s}` is not a policy: brake, coast or remove")),
+        _ => Err(format!(
+            "`{s}` is not a policy: obstacle, brake, coast or remove"
+        )),
     }
 }
 

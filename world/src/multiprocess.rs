@@ -389,7 +389,7 @@ impl MultiProcess {
             own: Body::of_robot(&w.robots[i]),
             leader_broadcast: broadcast.unwrap_or([0.0, 0.0]),
             has_leader_broadcast: broadcast.is_some() as u32,
-            _pad: 0,
+            repulsive: w.repulsive(i) as u32,
             law: self.law,
         };
         self.ports.send_neighbourhood(a, header, bodies)?;
@@ -480,7 +480,7 @@ impl MultiProcess {
 
     /// A lost agent that said hello again (a restarted process) takes its
     /// robot back now.
-    fn take_back(&mut self, w: &World) -> Result<()> {
+    fn take_back(&mut self, w: &mut World) -> Result<()> {
         for a in 0..self.agents.len() {
             if self.agents[a].alive || !w.active[self.agents[a].robot] {
                 continue;
@@ -492,7 +492,9 @@ impl MultiProcess {
                 ag.alive = true;
                 ag.pid = Some(p);
                 ag.consecutive_misses = 0;
-                let id = ag.id;
+                let (id, robot) = (ag.id, ag.robot);
+                // controlled again: no longer an obstacle, links form anew
+                w.as_obstacle[robot] = false;
                 self.event(w, "agent_rejoined", Some(id), format!("pid {p}"));
             }
         }
@@ -501,7 +503,7 @@ impl MultiProcess {
 
     fn lost_torque(&self, w: &World, i: usize) -> Torque {
         match self.opts.lost {
-            LostPolicy::Brake => {
+            LostPolicy::Brake | LostPolicy::Obstacle => {
                 brake_torque(&w.robots[i], self.opts.brake_time, &w.scenario.params)
             }
             LostPolicy::Coast | LostPolicy::Remove => [0.0, 0.0],
@@ -517,7 +519,7 @@ fn list(ids: &[u32]) -> String {
 }
 
 impl Controllers for MultiProcess {
-    fn begin_step(&mut self, w: &World) -> Result<Option<Body>> {
+    fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>> {
         let k = w.k;
         if let Timing::Realtime { period, .. } = self.opts.timing {
             let p = period.as_nanos() as u64;
@@ -708,7 +710,7 @@ impl Controllers for MultiProcess {
                         rejected.push(format!("non-finite torque {:?}", m.tau));
                         fresh = Some(None);
                     } else {
-                        fresh = Some(Some(m.tau));
+                        fresh = Some(Some((m.tau, m.u_demanded, m.safeguarded != 0)));
                         stamps = Some(Timestamps {
                             world_publish: m.t_world_publish_ns,
                             agent_receive: m.t_receive_ns,
@@ -734,8 +736,13 @@ impl Controllers for MultiProcess {
                 if let (Some(answer), false, false) = (fresh, ag.answered, late) {
                     if w.active[ag.robot] {
                         // a rejected answer leaves the previous torque in place
-                        if let Some(tau) = answer {
+                        if let Some((tau, u, safeguarded)) = answer {
                             torques[ag.robot] = tau;
+                            w.demand[ag.robot] = crate::engine::Demand {
+                                u,
+                                safeguarded,
+                                fresh: true,
+                            };
                             if let Some(ts) = stamps {
                                 self.latency.exchange(a, ts);
                             }
@@ -795,6 +802,8 @@ impl Controllers for MultiProcess {
                 w.active[i] = false;
                 self.event(w, "robot_removed", Some(id), String::new());
             } else {
+                // from the next step on, the others see it by range only
+                w.as_obstacle[i] = self.opts.lost == LostPolicy::Obstacle;
                 torques[i] = self.lost_torque(w, i);
             }
         }

@@ -125,6 +125,40 @@ pub struct Observer {
     leader_settle: SettleTime,
 }
 
+/// The largest value of a per-robot quantity over a run, with where and
+/// when it was reached.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Peak {
+    pub value: f64,
+    /// Robot id (from 1).
+    pub robot: u32,
+    /// \[s\]
+    pub t: f64,
+}
+
+impl Peak {
+    fn fold(slot: &mut Option<Peak>, value: f64, robot: u32, t: f64) {
+        if slot.is_none_or(|p| value > p.value) {
+            *slot = Some(Peak { value, robot, t });
+        }
+    }
+}
+
+/// What the control law demanded over a run, and what the safeguard did
+/// (docs/model.md §9).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct DemandReport {
+    /// The largest |u_1| or |u_2| a controller demanded (before the clamp)
+    /// \[m/s², rad/s²\].
+    pub peak_acceleration: Option<Peak>,
+    /// The largest applied wheel torque |τ_R| or |τ_L| \[N·m\].
+    pub peak_torque: Option<Peak>,
+    /// Steps at which the safeguard changed some robot's torque.
+    pub safeguard_steps: u64,
+    /// Robot-steps at which it did.
+    pub safeguard_robot_steps: u64,
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -157,6 +191,8 @@ pub struct Summary {
     pub non_finite: bool,
     pub diverged: Option<Divergence>,
     pub wall_seconds: f64,
+    /// Peak demands and how often the safeguard acted.
+    pub demand: DemandReport,
     /// Count of each kind of event of `events.csv`.
     pub events: std::collections::BTreeMap<String, u64>,
     /// Multi-process runs only.
@@ -196,6 +232,7 @@ impl Observer {
                 non_finite: false,
                 diverged: None,
                 wall_seconds: 0.0,
+                demand: DemandReport::default(),
                 events: Default::default(),
                 processes: None,
             },
@@ -217,8 +254,10 @@ impl Observer {
         let sc = &w.scenario;
         let n = w.n();
         let r_b = sc.params.body_radius();
-        let act: Vec<usize> = (0..n).filter(|&i| w.active[i]).collect();
-        let comps = components(n, &w.active, w.links.edges());
+        // the flock: robots in the world and not seen as obstacles
+        let member: Vec<bool> = (0..n).map(|i| w.member(i)).collect();
+        let act: Vec<usize> = (0..n).filter(|&i| member[i]).collect();
+        let comps = components(n, &member, w.links.edges());
         let connectivity = match sc.reading.connectivity {
             ConnectivityMeasure::Laplacian => relative_connectivity(act.len(), comps),
             ConnectivityMeasure::Adjacency => {
@@ -330,6 +369,36 @@ impl Observer {
         m
     }
 
+    /// Folds the step's demands and applied torques into the report
+    /// (after the controllers, before integration).
+    pub fn commands(&mut self, w: &World, torques: &[flock::model::Torque]) {
+        let t = w.t();
+        let r = &mut self.summary.demand;
+        let mut acted = false;
+        for i in 0..w.n() {
+            if !w.active[i] {
+                continue;
+            }
+            let id = w.scenario.ids[i];
+            let tau = torques[i];
+            Peak::fold(&mut r.peak_torque, tau[0].abs().max(tau[1].abs()), id, t);
+            let d = w.demand[i];
+            if d.fresh {
+                Peak::fold(
+                    &mut r.peak_acceleration,
+                    d.u[0].abs().max(d.u[1].abs()),
+                    id,
+                    t,
+                );
+                if d.safeguarded {
+                    r.safeguard_robot_steps += 1;
+                    acted = true;
+                }
+            }
+        }
+        r.safeguard_steps += acted as u64;
+    }
+
     pub fn diverged(&mut self, d: Divergence) {
         self.summary.non_finite |= d.bound.is_none();
         self.summary.diverged = Some(d);
@@ -350,7 +419,7 @@ pub fn lyapunov(w: &World) -> f64 {
     // robot i's share: its pairs with higher-indexed robots, its leader and
     // β-agent terms, its kinetic term
     let term = |i: usize| -> f64 {
-        if !w.active[i] {
+        if !w.member(i) {
             return 0.0;
         }
         let me = &w.robots[i];
@@ -360,7 +429,7 @@ pub fn lyapunov(w: &World) -> f64 {
                 NeighbourKind::Robot(j) if (j as usize) < i => continue,
                 NeighbourKind::Robot(_) => Some(b.theta),
                 NeighbourKind::Leader => Some(th0),
-                NeighbourKind::Beta(_) => None,
+                NeighbourKind::Beta(_) | NeighbourKind::LostRobot(_) => None,
             };
             let pij = [me.x - b.p[0], me.y - b.p[1]];
             v += law.apf.phi_of(pij);

@@ -8,7 +8,8 @@ use crate::observe::{Event, Observer, ProcessReport, Summary};
 use crate::output::RunOutput;
 use anyhow::Result;
 use flock::body::Body;
-use flock::control::torque;
+use crate::engine::Demand;
+use flock::control::command;
 use flock::model::Torque;
 use std::time::Instant;
 
@@ -16,7 +17,8 @@ use std::time::Instant;
 pub trait Controllers {
     /// Start of step k (a realtime world waits for its time here); returns
     /// the leader's state at t_k. Called before sensing.
-    fn begin_step(&mut self, w: &World) -> Result<Option<Body>>;
+    /// May change which robots are controlled (a lost agent that is back).
+    fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>>;
     /// Fills `torques[i]` for every active robot from the world's
     /// neighbourhoods at t_k. Entries of robots without a fresh torque keep
     /// their previous value (zero-order hold). May remove robots.
@@ -49,25 +51,38 @@ pub const PARALLEL_FROM: usize = 512;
 pub struct InProcess;
 
 impl Controllers for InProcess {
-    fn begin_step(&mut self, w: &World) -> Result<Option<Body>> {
+    fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>> {
         Ok(w.leader_profile()
             .map(|p| p.state_at(w.t(), w.scenario.params.d)))
     }
 
     fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
+        let mut demand = std::mem::take(&mut w.demand);
         let law = &w.scenario.law;
-        let one = |(i, tau): (usize, &mut Torque)| {
-            if w.active[i] {
-                *tau = torque(law, &w.view(i));
+        let view = &*w;
+        let one = |(i, (tau, d)): (usize, (&mut Torque, &mut Demand))| {
+            if view.member(i) {
+                let c = command(law, &view.view(i));
+                *tau = c.tau;
+                *d = Demand::of(&c);
             }
         };
         // each robot's law is independent: big flocks use every core (same bits)
         if torques.len() >= PARALLEL_FROM {
             use rayon::prelude::*;
-            torques.par_iter_mut().enumerate().for_each(one);
+            torques
+                .par_iter_mut()
+                .zip(demand.par_iter_mut())
+                .enumerate()
+                .for_each(one);
         } else {
-            torques.iter_mut().enumerate().for_each(one);
+            torques
+                .iter_mut()
+                .zip(demand.iter_mut())
+                .enumerate()
+                .for_each(one);
         }
+        w.demand = demand;
         Ok(())
     }
 }
@@ -117,7 +132,7 @@ pub fn run(
     let mut last_summary: Option<Instant> = None;
     let result = (|| -> Result<()> {
         loop {
-            if let Some(l) = ctl.begin_step(&world)? {
+            if let Some(l) = ctl.begin_step(&mut world)? {
                 world.set_leader(l);
             }
             let t_a = Instant::now();
@@ -134,6 +149,7 @@ pub fn run(
                 return Ok(());
             }
             let m = obs.observe(&world);
+            obs.commands(&world, &torques);
             out.step(&world, &torques, &m)?;
             if last_summary.is_none_or(|t: Instant| t.elapsed() >= SUMMARY_EVERY) {
                 // a run killed now still leaves a summary of what it did
@@ -229,6 +245,21 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
+    let d = &s.demand;
+    let peak = |p: Option<crate::observe::Peak>, unit: &str| {
+        p.map_or("—".to_string(), |p| {
+            format!("{:.4} {unit} (robot {}, t = {:.2} s)", p.value, p.robot, p.t)
+        })
+    };
+    writeln!(
+        o,
+        "  the law demanded: peak |u| {}; peak wheel torque {}; the safeguard acted at {} steps ({} robot-steps)",
+        peak(d.peak_acceleration, "m/s²"),
+        peak(d.peak_torque, "N·m"),
+        d.safeguard_steps,
+        d.safeguard_robot_steps
+    )
+    .ok();
     if let Some(p) = &s.processes {
         writeln!(
             o,

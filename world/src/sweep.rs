@@ -106,7 +106,8 @@ impl ReadingPreset {
 /// and the options that restore the literal thesis"): APF-1 on the σ-norm,
 /// APF-2 bounded by R_s in metres, no link hysteresis, raw heading
 /// differences, the navigation term times Σ a_ij, Olfati-Saber's scaled
-/// β-agent velocity. A key that does not concern the scenario's algorithm
+/// β-agent velocity, and no sampled-data safeguard (the thesis has none,
+/// docs/model.md §9). A key that does not concern the scenario's algorithm
 /// is harmless (APF-1 ignores `apf.bound`, APF-2 `apf.argument`, …). The
 /// metrics are left as SPEC §7 defines them (C(t) from the Laplacian), so
 /// that the rates of both readings measure the same thing; add
@@ -118,6 +119,7 @@ pub const LITERAL: &[(&str, &str)] = &[
     ("reading.heading_wrap", "false"),
     ("reading.navigation_degree_factor", "true"),
     ("reading.beta_velocity", "scaled"),
+    ("safeguard.enabled", "false"),
 ];
 
 /// One value of an axis.
@@ -576,7 +578,7 @@ pub fn run_summary(mut world: World) -> Result<Summary> {
     let mut torques: Vec<Torque> = vec![[0.0, 0.0]; world.n()];
     let collision_distance = 2.0 * world.scenario.params.body_radius();
     loop {
-        if let Some(l) = ctl.begin_step(&world)? {
+        if let Some(l) = ctl.begin_step(&mut world)? {
             world.set_leader(l);
         }
         world.sense(|i, j, d| obs.pair(i, j, d, collision_distance));
@@ -586,6 +588,7 @@ pub fn run_summary(mut world: World) -> Result<Summary> {
             break;
         }
         obs.observe(&world);
+        obs.commands(&world, &torques);
         if world.finished() {
             obs.summary.completed = true;
             break;

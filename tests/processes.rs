@@ -585,6 +585,61 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
 }
 
 #[test]
+fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obstacle() {
+    let run = unique_run("obst");
+    let dir = TempDir::new("obst");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch6.toml", 60.0, dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "lockstep", &run, &out);
+    assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
+        out.join("trajectory.csv")
+    )
+    .map(|m| m.len() > 300_000)
+    .unwrap_or(false)));
+    procs.kill("agent-3", libc::SIGKILL);
+    let st = procs
+        .wait("world", Duration::from_secs(300))
+        .expect("the world does not hang");
+    assert!(st.success(), "{st:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert_eq!(s["processes"]["lost_policy"], "obstacle");
+    assert_eq!(s["events"]["agent_lost"], 1);
+    assert_eq!(s["collisions"], 0, "the others avoid its body");
+    let mut rd = csv::Reader::from_path(out.join("events.csv")).unwrap();
+    let lost = rd
+        .records()
+        .map(|r| r.unwrap())
+        .find(|r| &r[2] == "agent_lost")
+        .unwrap();
+    assert!(lost[4].contains("robot obstacle"), "{lost:?}");
+    let lost_at: u64 = lost[0].parse().unwrap();
+    // braked to rest and left behind: at the end robot 3 stands still and
+    // the flock, which follows the leader at 3 m/s, is far beyond R_s
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();
+    let last_t = rows.last().unwrap()[0].to_string();
+    let end: Vec<&csv::StringRecord> = rows.iter().filter(|r| r[0] == last_t).collect();
+    let f = |r: &csv::StringRecord, k: usize| r[k].parse::<f64>().unwrap();
+    let r3 = end.iter().find(|r| &r[1] == "3").unwrap();
+    assert!(f(r3, 5).abs() < 1e-3, "robot 3 at rest: v = {}", f(r3, 5));
+    for r in end.iter().filter(|r| &r[1] != "3") {
+        let d = (f(r, 2) - f(r3, 2)).hypot(f(r, 3) - f(r3, 3));
+        assert!(d > 3.0, "robot {} still near the lost one: {d} m", &r[1]);
+    }
+    // the nine others still form one connected flock at the end (the lost
+    // robot is no member of it)
+    let mut rd = csv::Reader::from_path(out.join("metrics.csv")).unwrap();
+    let last = rd.records().map(|r| r.unwrap()).last().unwrap();
+    assert_eq!(&last[1], "1.0", "C(t) of the nine: {last:?}");
+    assert!(lost_at > 0);
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    assert_clean(&run);
+}
+
+#[test]
 fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     let run = unique_run("wdie");
     let dir = TempDir::new("wdie");

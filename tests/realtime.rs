@@ -468,3 +468,45 @@ fn ctrl_c_to_spawn_sh_stops_the_flock_cleanly() {
     );
     assert_left_nothing(&run);
 }
+
+#[test]
+fn three_agents_killed_at_once_in_ch7_become_obstacles_and_take_back_their_robots() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = unique_run("kill3");
+    let dir = TempDir::new("kill3");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch7.toml", 12.0, dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "realtime", &run, &out);
+    // three at once while the flock passes the obstacle (~5 s), back 0.5 s later
+    wait_sim_time(&out, 5.0);
+    for id in [2, 5, 8] {
+        procs.kill(&format!("agent-{id}"), libc::SIGKILL);
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    for id in [2, 5, 8] {
+        procs.spawn(&format!("agent-{id}-again"), &mut agent_cmd(&run, id));
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert!(s["diverged"].is_null());
+    assert_eq!(s["processes"]["lost_policy"], "obstacle");
+    let ev = events(&out);
+    for id in ["2", "5", "8"] {
+        let lost = ev.iter().find(|e| e.1 == "agent_lost" && e.2 == id);
+        let back = ev.iter().find(|e| e.1 == "agent_rejoined" && e.2 == id);
+        let (lost, back) = (lost.expect("loss logged"), back.expect("rejoin logged"));
+        assert!(back.0 > lost.0, "{lost:?} {back:?}");
+    }
+    // the robots' bodies were avoided while they were obstacles, and no
+    // other agent was lost
+    assert_eq!(s["collisions"], 0);
+    assert_eq!(ev.iter().filter(|e| e.1 == "agent_lost").count(), 3);
+    assert_clean(&run);
+}

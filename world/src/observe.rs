@@ -257,15 +257,16 @@ impl Observer {
         // the flock: robots in the world and not seen as obstacles
         let member: Vec<bool> = (0..n).map(|i| w.member(i)).collect();
         let act: Vec<usize> = (0..n).filter(|&i| member[i]).collect();
-        let comps = components(n, &member, w.links.edges());
+        // (a robot lost at this step is no member, though its links of
+        // t_k are still there: they go at the next sensing)
+        let flock_edges = || w.links.edges().filter(|&(i, j)| member[i] && member[j]);
+        let comps = components(n, &member, flock_edges());
         let connectivity = match sc.reading.connectivity {
             ConnectivityMeasure::Laplacian => relative_connectivity(act.len(), comps),
             ConnectivityMeasure::Adjacency => {
                 let idx: std::collections::HashMap<usize, usize> =
                     act.iter().enumerate().map(|(a, &i)| (i, a)).collect();
-                let e: Vec<(usize, usize, f64)> = w
-                    .links
-                    .edges()
+                let e: Vec<(usize, usize, f64)> = flock_edges()
                     .map(|(i, j)| {
                         let pij = [w.robots[i].x - w.robots[j].x, w.robots[i].y - w.robots[j].y];
                         (idx[&i], idx[&j], sigma_norm(pij, sc.epsilon))

@@ -6,7 +6,8 @@ BIN="$ROOT/target/$PROFILE"
 need_bins() {
     local flags=()
     [ "$PROFILE" = release ] && flags=(--release)
-    (cd "$ROOT" && cargo build -q "${flags[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
+    echo "$(basename "$0"): building the $PROFILE binaries (the first build takes about 2 minutes)…" >&2
+    (cd "$ROOT" && cargo build "${flags[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
         echo "$(basename "$0"): build failed" >&2; exit 1; }
 }
 

@@ -19,7 +19,7 @@ awk -v s="$SECS" 'BEGIN { exit !(s > 0) }' || { echo "latency.sh: SECONDS must b
 [ "$N" -ge 1 ] || { echo "latency.sh: N must be at least 1" >&2; exit 2; }
 
 flags=(); [ "$PROFILE" = release ] && flags=(--release)
-(cd "$ROOT" && cargo build -q "${flags[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
+(cd "$ROOT" && cargo build "${flags[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
     echo "latency.sh: build failed" >&2; exit 1; }
 
 DIR="$(mktemp -d "${TMPDIR:-/tmp}/flock-latency-XXXXXX")"

@@ -41,7 +41,12 @@ case "$PROFILE" in
     *) echo "spawn.sh: FLOCK_PROFILE must be release or debug" >&2; exit 2 ;;
 esac
 BIN="$ROOT/target/$PROFILE"
-(cd "$ROOT" && cargo build -q "${BUILD_FLAGS[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
+# cargo shows its progress on stderr (the first release build takes about
+# 2 minutes on two idle cores; later ones only rebuild what changed)
+if [ ! -x "$BIN/world" ] || [ ! -x "$BIN/agent" ] || [ ! -x "$BIN/leader" ]; then
+    echo "spawn.sh: building the $PROFILE binaries (the first build takes about 2 minutes)…" >&2
+fi
+(cd "$ROOT" && cargo build "${BUILD_FLAGS[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
     echo "spawn.sh: build failed" >&2; exit 1; }
 
 # what the scenario holds (this also validates it: a bad file stops here)

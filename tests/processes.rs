@@ -640,6 +640,51 @@ fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obst
 }
 
 #[test]
+fn a_stopped_agent_or_leader_is_unresponsive_in_lockstep_and_rejoins_when_continued() {
+    let run = unique_run("stopl");
+    let dir = TempDir::new("stopl");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch6.toml", 120.0, dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "lockstep", &run, &out);
+    let len = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let traj = out.join("trajectory.csv");
+    assert!(wait_until(Duration::from_secs(60), || len(&traj) > 200_000));
+    procs.kill("agent-4", libc::SIGSTOP);
+    procs.kill("leader", libc::SIGSTOP);
+    // the run goes on without them: once declared unresponsive (one 1 s
+    // answer timeout), the steps no longer wait for them
+    let before = len(&traj);
+    assert!(
+        wait_until(Duration::from_secs(30), || len(&traj) > before + 500_000),
+        "the run does not wait for ever on a stopped agent"
+    );
+    procs.kill("agent-4", libc::SIGCONT);
+    procs.kill("leader", libc::SIGCONT);
+    let st = procs
+        .wait("world", Duration::from_secs(300))
+        .expect("the world does not hang");
+    assert!(st.success(), "{st:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    let mut rd = csv::Reader::from_path(out.join("events.csv")).unwrap();
+    let ev: Vec<(String, String)> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .map(|r| (r[2].to_string(), r[3].to_string()))
+        .collect();
+    let has = |k: &str, r: &str| ev.iter().any(|e| e.0 == k && e.1 == r);
+    assert!(has("agent_unresponsive", "4"), "{ev:?}");
+    assert!(has("agent_rejoined", "4"), "{ev:?}");
+    assert!(has("leader_unresponsive", ""), "{ev:?}");
+    assert!(has("leader_rejoined", ""), "{ev:?}");
+    assert!(!has("agent_lost", "4"), "alive, so not lost: {ev:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    assert_clean(&run);
+}
+
+#[test]
 fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     let run = unique_run("wdie");
     let dir = TempDir::new("wdie");

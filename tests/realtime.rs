@@ -510,3 +510,51 @@ fn three_agents_killed_at_once_in_ch7_become_obstacles_and_take_back_their_robot
     assert_eq!(ev.iter().filter(|e| e.1 == "agent_lost").count(), 3);
     assert_clean(&run);
 }
+
+#[test]
+fn an_agent_stopped_for_3_s_is_unresponsive_then_rejoins_and_ch7_completes() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = unique_run("stop7");
+    let dir = TempDir::new("stop7");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch7.toml", 12.0, dir.path());
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "realtime", &run, &out);
+    wait_sim_time(&out, 3.0);
+    procs.kill("agent-4", libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(3));
+    procs.kill("agent-4", libc::SIGCONT);
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert!(s["diverged"].is_null());
+    let ev = events(&out);
+    let gone = ev
+        .iter()
+        .find(|e| e.1 == "agent_unresponsive" && e.2 == "4")
+        .expect("the stopped agent is declared unresponsive");
+    let back = ev
+        .iter()
+        .find(|e| e.1 == "agent_rejoined" && e.2 == "4")
+        .expect("and rejoins once continued");
+    // declared after the default 0.2 s of missed periods, not 300 steps
+    // of its stale torque; back after the 3 s stop
+    let misses_before: u64 = ev
+        .iter()
+        .filter(|e| e.1 == "deadline_miss" && e.2 == "4" && e.0 <= gone.0)
+        .count() as u64;
+    assert!(misses_before >= 20, "{misses_before} misses before");
+    assert!(back.0 > gone.0 + 100, "{gone:?} {back:?}");
+    // its pid never died: it is not counted as lost
+    assert!(!ev.iter().any(|e| e.1 == "agent_lost" && e.2 == "4"));
+    assert!(s["processes"]["never_controlled"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    assert_clean(&run);
+}

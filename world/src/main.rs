@@ -156,6 +156,12 @@ struct RunArgs {
     /// depend on it.
     #[arg(long)]
     window: Option<Window>,
+    /// An agent (or the leader) that is alive but misses this many steps in
+    /// a row (a stopped or hung process) is declared unresponsive: the lost
+    /// policy applies until it answers again. Default: 0.2 s of periods in
+    /// realtime (20 steps at 10 ms), 1 in lockstep (one 1 s answer timeout).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    unresponsive_after: Option<u64>,
 }
 
 /// The progress bar, fed with the live agents and misses of a multi-process run.
@@ -407,6 +413,9 @@ fn run_cmd(a: RunArgs) -> Result<i32> {
                 brake_time: world.scenario.file.processes.brake_time,
                 latency_dir: Some(a.out.clone()),
                 answer_timeout: Duration::from_secs(1),
+                unresponsive_after: a
+                    .unresponsive_after
+                    .unwrap_or_else(|| multiprocess::Options::default_unresponsive_after(timing)),
                 window: a
                     .window
                     .unwrap_or_else(|| dispatch::default_window(m == Mode::Realtime, world.n())),

@@ -75,6 +75,22 @@ pub struct Options {
     pub answer_timeout: Duration,
     /// How many neighbourhoods are out at once (see [`crate::dispatch`]).
     pub window: Window,
+    /// An agent (or the leader) that is alive but misses this many steps in
+    /// a row is `unresponsive` (a stopped or hung process): the lost policy
+    /// applies until it answers again ([`Options::default_unresponsive_after`]).
+    pub unresponsive_after: u64,
+}
+
+impl Options {
+    /// About 0.2 s of periods in realtime; one answer timeout in lockstep.
+    pub fn default_unresponsive_after(timing: Timing) -> u64 {
+        match timing {
+            Timing::Realtime { period, .. } => {
+                (0.2 / period.as_secs_f64().max(1e-6)).ceil().max(1.0) as u64
+            }
+            Timing::Lockstep => 1,
+        }
+    }
 }
 
 struct Agent {
@@ -90,6 +106,8 @@ struct Agent {
     sent_ns: Option<u64>,
     misses: u64,
     consecutive_misses: u64,
+    /// Whether a torque of this agent was ever applied.
+    controlled: bool,
 }
 
 /// Every controller is an agent process.
@@ -114,6 +132,8 @@ pub struct MultiProcess {
     leader_requested: Option<u64>,
     leader_state: Option<(u64, Body)>,
     leader_alive: bool,
+    /// Steps in a row for which the live leader's state did not come.
+    leader_streak: u64,
     leader_pid: Option<u32>,
     leader_misses: u64,
     /// Torques refused: for another step (late ones included) or not finite.
@@ -209,6 +229,7 @@ impl MultiProcess {
                 sent_ns: None,
                 misses: 0,
                 consecutive_misses: 0,
+                controlled: false,
             })
             .collect();
         let by_event = sc
@@ -263,6 +284,7 @@ impl MultiProcess {
             leader_requested: None,
             leader_state: None,
             leader_alive: true,
+            leader_streak: 0,
             leader_pid: None,
             leader_misses: 0,
             rejected_torques: 0,
@@ -573,7 +595,8 @@ impl Controllers for MultiProcess {
         let deadline = match self.opts.timing {
             // the leader answers within a fraction of the period, or is extrapolated
             Timing::Realtime { period, .. } => Instant::now() + period / 4,
-            Timing::Lockstep => Instant::now() + Duration::from_secs(3600),
+            // a live leader that is stopped must not hold the run for ever
+            Timing::Lockstep => Instant::now() + self.opts.answer_timeout,
         };
         let mut last_check = Instant::now();
         while !self.take_leader(w, k)? && self.leader_alive {
@@ -594,6 +617,24 @@ impl Controllers for MultiProcess {
         if !matches!(self.leader_state, Some((s, _)) if s == k) && self.leader_alive {
             // late, or gone? a dead pid is cheap to see
             self.check_liveness(w, false);
+        }
+        let in_hand = matches!(self.leader_state, Some((s, _)) if s == k);
+        if in_hand {
+            self.leader_streak = 0;
+        } else if self.leader_alive {
+            self.leader_streak += 1;
+            if self.leader_streak >= self.opts.unresponsive_after {
+                // alive (its pid is) but silent: stopped or hung
+                self.leader_alive = false;
+                self.leader_streak = 0;
+                let n = self.opts.unresponsive_after;
+                self.event(
+                    w,
+                    "leader_unresponsive",
+                    None,
+                    format!("no state for {n} steps; extrapolating the leader from its last state"),
+                );
+            }
         }
         match self.leader_state {
             Some((s, b)) if s == k => Ok(Some(b)),
@@ -738,6 +779,7 @@ impl Controllers for MultiProcess {
                         // a rejected answer leaves the previous torque in place
                         if let Some((tau, u, safeguarded)) = answer {
                             torques[ag.robot] = tau;
+                            ag.controlled = true;
                             w.demand[ag.robot] = crate::engine::Demand {
                                 u,
                                 safeguarded,
@@ -769,6 +811,7 @@ impl Controllers for MultiProcess {
         let wait_us = (monotonic_ns() - t_pub) as f64 / 1e3;
         // misses (realtime) and robots without a controller
         let mut suspicious = None;
+        let mut unresponsive = Vec::new();
         for a in 0..self.agents.len() {
             let (i, alive, answered) = {
                 let ag = &self.agents[a];
@@ -782,12 +825,31 @@ impl Controllers for MultiProcess {
             ag.misses += 1;
             ag.consecutive_misses += 1;
             let full = ag.consecutive_misses >= 3;
+            let streak = ag.consecutive_misses;
             let id = ag.id;
             suspicious = Some(suspicious.unwrap_or(false) | full);
             self.event(w, "deadline_miss", Some(id), String::new());
+            if streak >= self.opts.unresponsive_after {
+                unresponsive.push(a);
+            }
         }
         if let Some(full) = suspicious {
             self.check_liveness(w, full);
+        }
+        for a in unresponsive {
+            // alive (its pid is) but silent for so many steps: stopped or
+            // hung. Lost until it answers again (`take_back`).
+            if self.agents[a].alive {
+                self.agents[a].alive = false;
+                let (id, n) = (self.agents[a].id, self.agents[a].consecutive_misses);
+                let policy = format!("{:?}", self.opts.lost).to_lowercase();
+                self.event(
+                    w,
+                    "agent_unresponsive",
+                    Some(id),
+                    format!("no answer for {n} steps; robot {policy}"),
+                );
+            }
         }
         for a in 0..self.agents.len() {
             let (i, alive, id) = (
@@ -893,6 +955,12 @@ impl Controllers for MultiProcess {
             max_late_streak: self.max_late_streak,
             max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,
             leader_misses: self.leader_misses,
+            never_controlled: self
+                .agents
+                .iter()
+                .filter(|a| !a.controlled)
+                .map(|a| a.id)
+                .collect(),
             lost_policy: self.opts.lost,
             steps_meeting_deadline: latency.steps_meeting_deadline,
             latency: latency.run,

@@ -107,6 +107,9 @@ pub struct ProcessReport {
     pub max_start_jitter_ms: f64,
     /// Steps for which the leader's state was extrapolated.
     pub leader_misses: u64,
+    /// Robots none of whose agent's torques was ever applied (an agent
+    /// that died or froze before answering its first step).
+    pub never_controlled: Vec<u32>,
     pub lost_policy: crate::multiprocess::LostPolicy,
     /// Steps at which every live agent's torque arrived in time.
     pub steps_meeting_deadline: u64,

@@ -275,6 +275,15 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
+    if let Some(p) = s.processes.as_ref().filter(|p| !p.never_controlled.is_empty()) {
+        let ids: Vec<String> = p.never_controlled.iter().map(|i| i.to_string()).collect();
+        writeln!(
+            o,
+            "  NOT CONTROLLED: robots {} never had a torque of their agent applied",
+            ids.join(", ")
+        )
+        .ok();
+    }
     if !s.events.is_empty() {
         let ev: Vec<String> = s.events.iter().map(|(k, n)| format!("{k} {n}")).collect();
         writeln!(o, "  events: {}", ev.join(", ")).ok();

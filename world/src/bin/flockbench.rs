@@ -282,6 +282,7 @@ fn multi_process(
         scenario_path: String::new(),
         latency_dir: None,
         answer_timeout: Duration::from_secs(1),
+        unresponsive_after: 20,
         window,
     };
     let mut ctl = MultiProcess::start(&w, opts, &|| false)?;

@@ -527,9 +527,10 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         let s = summary(&out);
         assert_eq!(s["completed"], true, "{policy}: {}", s["diverged"]);
         assert_eq!(s["events"]["agent_lost"], 1, "{policy}");
-        // noticed by the liveness checks (the pid; a 50 ms stall check),
-        // not by the 1 s pass-over for silent agents: the step of the loss
-        // waited far less than that
+        // noticed by the liveness checks (its pid is gone), not by the 1 s
+        // answer timeout that declares a silent live agent unresponsive: the
+        // loss is logged as such, and the step of the loss waited less than
+        // that timeout (how much less depends on the machine's load)
         let (_, ev) = {
             let mut rd = csv::Reader::from_path(out.join("events.csv")).unwrap();
             let h = rd.headers().unwrap().clone();
@@ -553,8 +554,12 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
             .expect("the loss step's latency row");
         eprintln!("{policy}: the step of the loss waited {wait_us} µs");
         assert!(
-            wait_us < 500_000.0,
+            wait_us < 1_000_000.0,
             "{policy}: the step of the loss waited {wait_us} µs"
+        );
+        assert!(
+            !ev.iter().any(|e| &e[2] == "agent_unresponsive" && &e[3] == "7"),
+            "{policy}: a dead agent is lost by its pid, not passed over"
         );
         let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
         let rows: Vec<csv::StringRecord> = rd.records().map(|r| r.unwrap()).collect();

@@ -290,9 +290,13 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
         s["events"]
     );
     // every restarted agent took its robot back (a restart the world
-    // refused, or one that died, would leave a loss without a rejoin)
+    // refused, or one that died, would leave a loss without a rejoin); on a
+    // busy machine a live agent may also go silent for 0.2 s and be
+    // declared unresponsive, then rejoin
+    let count = |k: &str| s["events"][k].as_u64().unwrap_or(0);
     assert_eq!(
-        s["events"]["agent_rejoined"], s["events"]["agent_lost"],
+        count("agent_rejoined"),
+        count("agent_lost") + count("agent_unresponsive"),
         "{}",
         s["events"]
     );

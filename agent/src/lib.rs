@@ -194,6 +194,7 @@ fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, Ipc
             neighbours: sample.payload(),
             leader_broadcast: (h.has_leader_broadcast != 0).then_some(h.leader_broadcast),
             repulsive: h.repulsive as usize,
+            links: h.links as usize,
         };
         let c = command(&law, &view);
         let mut msg = TorqueMsg {

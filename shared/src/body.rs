@@ -27,4 +27,14 @@ impl Body {
             omega: s.omega,
         }
     }
+
+    /// Velocity ṗ of the sensed point (the centre of mass, `d` ahead of the
+    /// axle), from (4-7).
+    pub fn com_velocity(&self, d: f64) -> [f64; 2] {
+        let (sin, cos) = self.theta.sin_cos();
+        [
+            self.v * cos - d * self.omega * sin,
+            self.v * sin + d * self.omega * cos,
+        ]
+    }
 }

@@ -100,6 +100,9 @@ pub struct View<'a> {
     /// repulsion only (β-agents the world marks so: a lost robot's always,
     /// an obstacle's under `safeguard.beta = "repulsive"`).
     pub repulsive: usize,
+    /// How many of the neighbours, at the start of the list, are linked
+    /// robots: the look-ahead potential acts on those links only.
+    pub links: usize,
 }
 
 /// Desired pseudo-acceleration u_i = [u_1i, u_2i] = v̇_p,i, (5-5)/(6-4)/(7-3),
@@ -114,12 +117,18 @@ fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
     let mut g = [0.0, 0.0];
     let (mut cv, mut cw, mut cth, mut degree) = (0.0, 0.0, 0.0, 0.0);
     let mut acted = false;
-    let first_repulsive = view.neighbours.len() - view.repulsive.min(view.neighbours.len());
+    let len = view.neighbours.len();
+    let first_repulsive = len - view.repulsive.min(len);
+    let links = view.links.min(first_repulsive);
     for (j, nb) in view.neighbours.iter().enumerate() {
         let p_ij = [me.p[0] - nb.p[0], me.p[1] - nb.p[1]];
         let grad = if j >= first_repulsive {
             let (grad, attracting) = law.apf.repulsive_gradient(p_ij);
             acted |= attracting;
+            grad
+        } else if sg.lookahead_margin > 0.0 && j < links {
+            let (grad, ahead) = lookahead_gradient(law, &me, nb, p_ij);
+            acted |= ahead;
             grad
         } else {
             law.apf.gradient(p_ij)
@@ -156,6 +165,38 @@ fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
         u2 -= k.gamma_rn * f * (e[0] * n[0] + e[1] * n[1]);
     }
     ([u1, u2], acted)
+}
+
+/// The look-ahead potential (docs/model.md §9): when a robot or leader
+/// neighbour moving apart (in the potential's attracting part) would come
+/// within `lookahead_margin` of the potential's bound (R_s) after one held
+/// step h, ∂φ/∂p_i is taken at that margin, in the direction the pair will
+/// have: a link that would jump over the barrier within one sample is
+/// pulled by the barrier's value just inside it. The gradient at t_k
+/// otherwise (the law as it is). Whether the look-ahead acted.
+fn lookahead_gradient(law: &Law, me: &Body, nb: &Body, p_ij: [f64; 2]) -> ([f64; 2], bool) {
+    let d = law.params.d;
+    let h = law.safeguard.h;
+    let (a, b) = (me.com_velocity(d), nb.com_velocity(d));
+    let mut q = [p_ij[0] + h * (a[0] - b[0]), p_ij[1] + h * (a[1] - b[1])];
+    let (now, next) = (p_ij[0].hypot(p_ij[1]), q[0].hypot(q[1]));
+    // only a pair that is moving apart where the potential already pulls
+    // (beyond its minimum): the barrier's side of it
+    if next <= now || h <= 0.0 || law.apf.dphi(law.apf.argument(p_ij)) <= 0.0 {
+        return (law.apf.gradient(p_ij), false);
+    }
+    let cap = law.apf.bound_distance() - law.safeguard.lookahead_margin;
+    if next <= cap {
+        // the step stays clear of the barrier: the law as it is
+        return (law.apf.gradient(p_ij), false);
+    }
+    q = [q[0] * cap / next, q[1] * cap / next];
+    let g = law.apf.gradient(q);
+    if g[0].is_finite() && g[1].is_finite() {
+        (g, true)
+    } else {
+        (law.apf.gradient(p_ij), false)
+    }
 }
 
 /// Pseudo-acceleration u_i = v̇_p,i that robot i is driven with:
@@ -215,6 +256,7 @@ mod tests {
             neighbours: &[],
             leader_broadcast: None,
             repulsive: 0,
+            links: 0,
         };
         assert_eq!(acceleration(&law(), &v), [0.0, 0.0]);
         assert_eq!(torque(&law(), &v), [0.0, 0.0]);
@@ -233,6 +275,7 @@ mod tests {
             neighbours: &nb,
             leader_broadcast: None,
             repulsive: 0,
+            links: 0,
         };
         let u = acceleration(&law(), &v);
         assert!(u[0] > 0.0, "speeds up towards the neighbour's speed");
@@ -259,6 +302,7 @@ mod tests {
             neighbours: &nb,
             leader_broadcast: None,
             repulsive: 0,
+            links: 0,
         };
         let mut l = law();
         l.gains.gamma_phi = 0.0;
@@ -282,6 +326,7 @@ mod tests {
             neighbours: &nb,
             leader_broadcast: Some([-1.0, 0.0]),
             repulsive: 0,
+            links: 0,
         };
         let u = acceleration(&l, &v);
         assert!((u[0] - (-15.0)).abs() < 1e-12, "{u:?}");
@@ -315,6 +360,7 @@ mod tests {
             neighbours: &nb,
             leader_broadcast: None,
             repulsive: 0,
+            links: 0,
         };
         let free = command(&apf2_law(Safeguard::OFF), &v);
         assert!(free.u_demanded[0] > 3000.0, "{free:?}");
@@ -372,6 +418,7 @@ mod tests {
                 neighbours: nb,
                 leader_broadcast: None,
                 repulsive,
+                links: 0,
             };
             command(&l, &v)
         };

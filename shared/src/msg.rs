@@ -93,6 +93,8 @@ pub struct WireLaw {
     /// The safeguard's speed limits v_max, ω_max (∞ = off) and its h.
     pub max_velocity: [f64; 2],
     pub h: f64,
+    /// The safeguard's look-ahead margin \[m\] (0 = off).
+    pub lookahead_margin: f64,
 }
 
 impl From<&Law> for WireLaw {
@@ -142,6 +144,7 @@ impl From<&Law> for WireLaw {
             max_degree: l.safeguard.max_degree,
             max_velocity: l.safeguard.max_velocity,
             h: l.safeguard.h,
+            lookahead_margin: l.safeguard.lookahead_margin,
         }
     }
 }
@@ -199,6 +202,7 @@ impl WireLaw {
                 max_degree: self.max_degree,
                 max_velocity: self.max_velocity,
                 h: self.h,
+                lookahead_margin: self.lookahead_margin,
             },
         })
     }
@@ -231,6 +235,9 @@ pub struct NeighbourhoodHeader {
     /// How many neighbours, at the end of the payload, act by their
     /// repulsion only ([`crate::control::View::repulsive`]).
     pub repulsive: u32,
+    /// How many neighbours, at the start of the payload, are linked robots.
+    pub links: u32,
+    pub _pad: u32,
     pub law: WireLaw,
 }
 
@@ -339,9 +346,9 @@ mod tests {
         let now = [
             layout!(Body; p, theta, v, omega),
             layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, _pad, apf, gains, epsilon, params,
-                max_acceleration, max_degree, max_velocity, h),
+                max_acceleration, max_degree, max_velocity, h, lookahead_margin),
             layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
-                leader_broadcast, has_leader_broadcast, repulsive, law),
+                leader_broadcast, has_leader_broadcast, repulsive, links, _pad, law),
             layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns,
                 u_demanded, safeguarded, _pad),
             layout!(LeaderRequest; step, sender, command, t, t_publish_ns),
@@ -350,8 +357,8 @@ mod tests {
         ];
         let pinned = [
             "Body(40/8): p@0 theta@16 v@24 omega@32",
-            "WireLaw(192/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 _pad@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184",
-            "NeighbourhoodHeader(296/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 law@104",
+            "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 _pad@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
+            "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 _pad@108 law@112",
             "TorqueMsg(80/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 _pad@76",
             "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",
             "LeaderMsg(64/8): step@0 sender@8 pid@12 state@16 t_publish_ns@56",
@@ -393,6 +400,7 @@ mod tests {
                     max_degree: f64::INFINITY,
                     max_velocity: [10.0, f64::INFINITY],
                     h: 0.01,
+                    lookahead_margin: 0.001,
                 },
             };
             assert_eq!(WireLaw::from(&law).to_law().unwrap(), law);

@@ -141,6 +141,22 @@ impl Apf {
         }
     }
 
+    /// The distance \[m\] at which the argument reaches the potential's
+    /// outer bound (R_s for the decisions' APF-1 and APF-2).
+    pub fn bound_distance(&self) -> f64 {
+        let (bound, eps) = match *self {
+            Apf::Apf1 {
+                big_r,
+                argument: Apf1Argument::Euclidean,
+                ..
+            } => return big_r,
+            Apf::Apf1 { big_r, epsilon, .. } => (big_r, epsilon),
+            Apf::Apf2 { r_sigma, epsilon } => (r_sigma, epsilon),
+        };
+        // σ(x) = (√(1 + ε x²) − 1)/ε, inverted
+        (((eps * bound + 1.0).powi(2) - 1.0) / eps).sqrt()
+    }
+
     /// The repulsive part of ∂φ/∂p_i: the gradient where φ′ < 0 (the
     /// potential pushes i away from j), zero where φ′ ≥ 0; the flag says
     /// whether an attraction was dropped. For neighbours that should only

@@ -31,6 +31,12 @@ pub struct Safeguard {
     pub max_velocity: [f64; 2],
     /// The sampling period h \[s\] the speed limits look ahead by.
     pub h: f64,
+    /// Look-ahead potential: a robot or leader neighbour moving away is
+    /// pulled by the gradient at where the pair will be after one held step,
+    /// kept this far \[m\] inside the potential's bound (R_s), so that a link
+    /// cannot jump over the barrier at R_s within one sample. 0: off (the
+    /// gradient at t_k).
+    pub lookahead_margin: f64,
 }
 
 impl Safeguard {
@@ -41,6 +47,7 @@ impl Safeguard {
         max_degree: f64::INFINITY,
         max_velocity: [f64::INFINITY, f64::INFINITY],
         h: 0.0,
+        lookahead_margin: 0.0,
     };
 
     /// u clamped by the acceleration limit and the speed limits, for a robot
@@ -108,6 +115,10 @@ pub struct SafeguardCfg {
     /// The robot's top yaw rate \[rad/s\]: u_2 never takes ω past it; 0 = none.
     #[serde(default = "default_max_yaw_rate")]
     pub max_yaw_rate: f64,
+    /// The look-ahead potential's margin inside R_s \[m\]
+    /// ([`Safeguard::lookahead_margin`]); 0 = off.
+    #[serde(default = "default_lookahead_margin")]
+    pub lookahead_margin: f64,
 }
 
 fn yes() -> bool {
@@ -122,6 +133,9 @@ fn default_beta() -> BetaAction {
 fn default_step_gain() -> f64 {
     DEFAULT_STEP_GAIN
 }
+fn default_lookahead_margin() -> f64 {
+    DEFAULT_LOOKAHEAD_MARGIN
+}
 fn default_max_speed() -> f64 {
     DEFAULT_MAX_SPEED
 }
@@ -129,6 +143,8 @@ fn default_max_yaw_rate() -> f64 {
     DEFAULT_MAX_YAW_RATE
 }
 
+/// Default margin of the look-ahead potential \[m\] (docs/study.md); 0 = off.
+pub const DEFAULT_LOOKAHEAD_MARGIN: f64 = 0.0;
 /// Default top speed \[m/s\]; 0 = none.
 pub const DEFAULT_MAX_SPEED: f64 = 10.0;
 /// Default top yaw rate \[rad/s\]; 0 = none.
@@ -148,6 +164,7 @@ impl Default for SafeguardCfg {
             consensus_step_gain: DEFAULT_STEP_GAIN,
             max_speed: DEFAULT_MAX_SPEED,
             max_yaw_rate: DEFAULT_MAX_YAW_RATE,
+            lookahead_margin: DEFAULT_LOOKAHEAD_MARGIN,
         }
     }
 }
@@ -175,6 +192,7 @@ impl SafeguardCfg {
         let kappa = non_negative("consensus_step_gain", self.consensus_step_gain)?;
         let v_max = non_negative("max_speed", self.max_speed)?;
         let w_max = non_negative("max_yaw_rate", self.max_yaw_rate)?;
+        let margin = non_negative("lookahead_margin", self.lookahead_margin)?;
         let off = |x: f64| if x == 0.0 { f64::INFINITY } else { x };
         if !self.enabled {
             return Ok(Safeguard::OFF);
@@ -184,6 +202,7 @@ impl SafeguardCfg {
             max_acceleration: off(a),
             max_velocity: [off(v_max), off(w_max)],
             h,
+            lookahead_margin: margin,
             repulsive_beta: self.beta == BetaAction::Repulsive,
             max_degree: if kappa == 0.0 || gamma == 0.0 {
                 f64::INFINITY

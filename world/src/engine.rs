@@ -50,6 +50,13 @@ impl Neighbourhoods {
     pub fn kinds(&self, i: usize) -> &[NeighbourKind] {
         &self.kinds[self.offsets[i]..self.offsets[i + 1]]
     }
+    /// How many of robot i's first neighbours are linked robots.
+    pub fn links(&self, i: usize) -> usize {
+        self.kinds(i)
+            .iter()
+            .take_while(|k| matches!(k, NeighbourKind::Robot(_)))
+            .count()
+    }
     /// How many of robot i's last neighbours act by repulsion only: the
     /// lost robots' β-agents, and the obstacles' too when `obstacles` is set.
     pub fn repulsive(&self, i: usize, obstacles: bool) -> usize {
@@ -307,6 +314,7 @@ impl World {
             neighbours: self.nb.bodies(i),
             leader_broadcast: self.leader_broadcast(),
             repulsive: self.repulsive(i),
+            links: self.nb.links(i),
         }
     }
 
@@ -540,6 +548,7 @@ impl World {
                     neighbours: buf,
                     leader_broadcast: broadcast,
                     repulsive: self.repulsive(i),
+                    links: self.nb.links(i),
                 };
                 derivative(me, torque(&sc.law, &view), &sc.params)
             })

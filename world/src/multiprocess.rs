@@ -75,8 +75,9 @@ pub struct Options {
     pub answer_timeout: Duration,
     /// How many neighbourhoods are out at once (see [`crate::dispatch`]).
     pub window: Window,
-    /// An agent (or the leader) that is alive but misses this many steps in
-    /// a row is `unresponsive` (a stopped or hung process): the lost policy
+    /// An agent that is alive but sends nothing at all (not even a late
+    /// answer) for this many steps in a row, or a leader that misses as
+    /// many, is `unresponsive` (a stopped or hung process): the lost policy
     /// applies until it answers again ([`Options::default_unresponsive_after`]).
     pub unresponsive_after: u64,
 }
@@ -106,6 +107,11 @@ struct Agent {
     sent_ns: Option<u64>,
     misses: u64,
     consecutive_misses: u64,
+    /// Whether any message of the agent came during this step (a late or
+    /// rejected answer too).
+    heard: bool,
+    /// Steps in a row during which nothing at all came from it.
+    silent_steps: u64,
     /// Whether a torque of this agent was ever applied.
     controlled: bool,
 }
@@ -229,6 +235,8 @@ impl MultiProcess {
                 sent_ns: None,
                 misses: 0,
                 consecutive_misses: 0,
+                heard: false,
+                silent_steps: 0,
                 controlled: false,
             })
             .collect();
@@ -412,6 +420,8 @@ impl MultiProcess {
             leader_broadcast: broadcast.unwrap_or([0.0, 0.0]),
             has_leader_broadcast: broadcast.is_some() as u32,
             repulsive: w.repulsive(i) as u32,
+            links: w.neighbourhoods().links(i) as u32,
+            _pad: 0,
             law: self.law,
         };
         self.ports.send_neighbourhood(a, header, bodies)?;
@@ -514,6 +524,7 @@ impl MultiProcess {
                 ag.alive = true;
                 ag.pid = Some(p);
                 ag.consecutive_misses = 0;
+                ag.silent_steps = 0;
                 let (id, robot) = (ag.id, ag.robot);
                 // controlled again: no longer an obstacle, links form anew
                 w.as_obstacle[robot] = false;
@@ -660,6 +671,7 @@ impl Controllers for MultiProcess {
         let mut order = Vec::with_capacity(self.agents.len());
         for (a, ag) in self.agents.iter_mut().enumerate() {
             ag.answered = false;
+            ag.heard = false;
             ag.sent_ns = None;
             if ag.alive && w.active[ag.robot] {
                 order.push(a);
@@ -770,6 +782,7 @@ impl Controllers for MultiProcess {
                 let ag = &mut self.agents[a];
                 if let Some(p) = pid {
                     ag.pid = Some(p);
+                    ag.heard = true;
                 }
                 // realtime: an answer taken in after the deadline (the world
                 // itself woke late) is not applied late; it counts as missed
@@ -791,6 +804,7 @@ impl Controllers for MultiProcess {
                         }
                         ag.answered = true;
                         ag.consecutive_misses = 0;
+                        ag.silent_steps = 0;
                         pending -= 1;
                         last_progress = Instant::now();
                     }
@@ -824,8 +838,11 @@ impl Controllers for MultiProcess {
             let ag = &mut self.agents[a];
             ag.misses += 1;
             ag.consecutive_misses += 1;
+            // silent, not merely late: a slow agent that answers after the
+            // deadline is heard, and is not taken for a stopped one
+            ag.silent_steps = if ag.heard { 0 } else { ag.silent_steps + 1 };
             let full = ag.consecutive_misses >= 3;
-            let streak = ag.consecutive_misses;
+            let streak = ag.silent_steps;
             let id = ag.id;
             suspicious = Some(suspicious.unwrap_or(false) | full);
             self.event(w, "deadline_miss", Some(id), String::new());
@@ -841,7 +858,7 @@ impl Controllers for MultiProcess {
             // hung. Lost until it answers again (`take_back`).
             if self.agents[a].alive {
                 self.agents[a].alive = false;
-                let (id, n) = (self.agents[a].id, self.agents[a].consecutive_misses);
+                let (id, n) = (self.agents[a].id, self.agents[a].silent_steps);
                 let policy = format!("{:?}", self.opts.lost).to_lowercase();
                 self.event(
                     w,

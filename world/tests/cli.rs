@@ -82,7 +82,8 @@ fn divergence_is_reported_with_time_and_robot_and_a_nonzero_exit() {
     let text = std::fs::read_to_string(scenario("thesis-ch6.toml"))
         .unwrap()
         .replace("argument = \"euclidean\"", "argument = \"sigma\"")
-        .replace("hysteresis = 0.3", "hysteresis = 0.0");
+        .replace("hysteresis = 0.3", "hysteresis = 0.0")
+        + "\n[safeguard]\nenabled = false\n";
     let dir = tmp("lit6");
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("literal-ch6.toml");

@@ -108,11 +108,14 @@ fn thesis_ch7_obstacle_avoidance() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The literal APF-1 reading, and no sampled-data safeguard (the thesis
+/// has none; with it, the literal runs do not diverge: docs/study.md).
 fn literal(name: &str) -> String {
-    std::fs::read_to_string(scenario_path(name))
+    let text = std::fs::read_to_string(scenario_path(name))
         .unwrap()
         .replace("argument = \"euclidean\"", "argument = \"sigma\"")
-        .replace("hysteresis = 0.3", "hysteresis = 0.0")
+        .replace("hysteresis = 0.3", "hysteresis = 0.0");
+    format!("{text}\n[safeguard]\nenabled = false\n")
 }
 
 #[test]

@@ -17,10 +17,12 @@ pub mod metrics;
 pub mod model;
 pub mod msg;
 pub mod params;
+pub mod plausible;
 pub mod potential;
 pub mod random;
 pub mod scenario;
 pub mod sigma;
+pub mod textfile;
 
 pub use body::Body;
 pub use control::{Algorithm, Gains, Law, View};

@@ -359,10 +359,12 @@ pub enum ScenarioError {
 impl Scenario {
     /// Reads, parses and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|err| ScenarioError::Io {
-            path: path.to_owned(),
-            err,
-        })?;
+        let text = crate::textfile::read_regular(path, crate::textfile::MAX_INPUT_BYTES).map_err(
+            |err| ScenarioError::Io {
+                path: path.to_owned(),
+                err,
+            },
+        )?;
         Self::from_str(&text, path)
     }
 
@@ -397,6 +399,7 @@ impl Scenario {
 
     /// Resolves a parsed file into a runnable scenario.
     pub fn resolve(file: ScenarioFile, default_name: &str) -> Result<Self, (String, String)> {
+        crate::plausible::check(&file)?;
         let bad = |k: &str, m: String| Err((k.to_string(), m));
         macro_rules! positive {
             ($key:expr, $v:expr) => {

@@ -1,0 +1,208 @@
+//! Plausible ranges of a scenario's physical values: a positive, finite
+//! number can still be nonsense (`m = 1e308`, `R = 1e-300`, `R_s = 1e300`,
+//! `theta = 1e300`) that makes the first step diverge or silently loses all
+//! precision. Such values are refused as bad input, naming the range.
+//!
+//! Only values the basic checks of [`crate::scenario`] let through (finite,
+//! of the right sign) are judged here; those checks keep their messages.
+
+use crate::scenario::ScenarioFile;
+
+/// A closed range of plausible values of one key, with its unit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Range {
+    pub key: &'static str,
+    pub min: f64,
+    pub max: f64,
+    pub unit: &'static str,
+}
+
+/// The ranges of the robot's parameters and the sensing radius: wide
+/// enough for anything from a 1 g micro-robot to a 10 t vehicle.
+pub const ROBOT: &[Range] = &[
+    Range {
+        key: "robot.m",
+        min: 1e-3,
+        max: 1e4,
+        unit: "kg",
+    },
+    Range {
+        key: "robot.I",
+        min: 1e-6,
+        max: 1e4,
+        unit: "kg m²",
+    },
+    Range {
+        key: "robot.I_w",
+        min: 1e-9,
+        max: 1e3,
+        unit: "kg m²",
+    },
+    Range {
+        key: "robot.L",
+        min: 1e-3,
+        max: 100.0,
+        unit: "m",
+    },
+    Range {
+        key: "robot.R",
+        min: 1e-3,
+        max: 100.0,
+        unit: "m",
+    },
+    Range {
+        key: "robot.d",
+        min: 0.0,
+        max: 100.0,
+        unit: "m",
+    },
+    Range {
+        key: "robot.r_b",
+        min: 1e-3,
+        max: 100.0,
+        unit: "m",
+    },
+    Range {
+        key: "network.R_s",
+        min: 1e-2,
+        max: 1e5,
+        unit: "m",
+    },
+];
+
+/// The largest heading a scenario may give \[rad\] (about 160 turns; a
+/// heading is an angle, and beyond this its sine keeps few correct digits).
+pub const MAX_HEADING: f64 = 1000.0;
+
+impl Range {
+    fn check(&self, v: f64) -> Result<(), (String, String)> {
+        // non-finite and wrongly signed values are the basic checks' to name
+        if !v.is_finite() || v < 0.0 || (v == 0.0 && self.min > 0.0) || self.contains(v) {
+            return Ok(());
+        }
+        Err((
+            self.key.to_string(),
+            format!(
+                "{} is outside the plausible range {} … {} {}",
+                num(v),
+                num(self.min),
+                num(self.max),
+                self.unit
+            ),
+        ))
+    }
+
+    pub fn contains(&self, v: f64) -> bool {
+        (self.min..=self.max).contains(&v)
+    }
+}
+
+/// A number as people write it: 6.64, 1e308, 1e-300.
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-4..1e6).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Checks a scenario file's physical values against their plausible
+/// ranges, the headings, the leader against the obstacles and the
+/// obstacles against each other. Errors are (key, message).
+pub fn check(file: &ScenarioFile) -> Result<(), (String, String)> {
+    let p = &file.robot;
+    let values = [
+        p.m,
+        p.inertia,
+        p.wheel_inertia,
+        p.half_axle,
+        p.wheel_radius,
+        p.d,
+        p.r_b.unwrap_or(p.half_axle),
+        file.network.r_s,
+    ];
+    for (r, v) in ROBOT.iter().zip(values) {
+        if r.key == "robot.r_b" && p.r_b.is_none() {
+            continue;
+        }
+        r.check(v)?;
+    }
+    let heading = |key: String, theta: f64| -> Result<(), (String, String)> {
+        if theta.is_finite() && theta.abs() > MAX_HEADING {
+            return Err((
+                key,
+                format!(
+                    "heading {} rad is outside the plausible range ±{MAX_HEADING} rad",
+                    num(theta)
+                ),
+            ));
+        }
+        Ok(())
+    };
+    for r in &file.robots {
+        if let Some(t) = r.theta {
+            heading(format!("robots[id={}].theta", r.id), t)?;
+        }
+    }
+    let finite = |c: [f64; 2]| c[0].is_finite() && c[1].is_finite();
+    let obstacles: Vec<(usize, &crate::beta::Obstacle)> = file
+        .obstacles
+        .iter()
+        .enumerate()
+        .filter(|(_, o)| finite(o.centre) && o.radius.is_finite() && o.radius > 0.0)
+        .collect();
+    if let Some(l) = &file.leader {
+        heading("leader.theta".into(), l.theta)?;
+        if finite(l.p) {
+            for &(k, o) in &obstacles {
+                let c = o.clearance(l.p);
+                if c < 0.0 {
+                    return Err((
+                        "leader.p".into(),
+                        format!(
+                            "the leader starts inside obstacle {k} (centre ({}, {}), radius {}): the flock would follow it into the obstacle",
+                            o.centre[0], o.centre[1], o.radius
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    // identical or overlapping obstacles: each makes its own β-agent, so
+    // an overlap is not one bigger obstacle but two pushing at once
+    for (a, &(i, oi)) in obstacles.iter().enumerate() {
+        for &(j, oj) in &obstacles[a + 1..] {
+            let d = crate::grid::dist(oi.centre, oj.centre);
+            if d < oi.radius + oj.radius {
+                let what = if d == 0.0 && oi.radius == oj.radius {
+                    format!("obstacle {j} is the same as obstacle {i}")
+                } else {
+                    format!(
+                        "obstacle {j} overlaps obstacle {i} (centres {d:.3} m apart, radii {} + {}); make them one obstacle or move them apart",
+                        oi.radius, oj.radius
+                    )
+                };
+                return Err((format!("obstacles[{j}].centre"), what));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_refuse_only_finite_values_outside_them() {
+        let r = ROBOT[0];
+        assert!(r.check(6.64).is_ok());
+        // the basic checks name these
+        assert!(r.check(f64::NAN).is_ok() && r.check(-1.0).is_ok() && r.check(0.0).is_ok());
+        let (k, m) = r.check(1e308).unwrap_err();
+        assert_eq!(k, "robot.m");
+        assert!(m.contains("0.001 … 10000 kg"), "{m}");
+        assert!(ROBOT[5].check(0.0).is_ok(), "d = 0 is fine");
+    }
+}

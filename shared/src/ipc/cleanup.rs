@@ -135,3 +135,64 @@ pub fn clean_run(run: &RunName) -> Vec<String> {
     }
     done
 }
+
+/// The run names that have anything in shared memory (nodes or services of
+/// this project) or in the run registry.
+pub fn runs_present() -> Vec<RunName> {
+    let cfg = run_config();
+    let mut names = std::collections::BTreeSet::new();
+    let _ = Node::<ipc::Service>::list(&cfg, |state| {
+        let details = match &state {
+            NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().to_string()),
+            NodeState::Dead(v) => v.details().as_ref().map(|d| d.name().to_string()),
+            _ => None,
+        };
+        if let Some((run, _)) = details.as_deref().and_then(|n| n.split_once('/')) {
+            names.insert(run.to_string());
+        }
+        CallbackProgression::Continue
+    });
+    let _ = ipc::Service::list(&cfg, |s| {
+        let name = s.static_details.name().to_string();
+        if let Some(rest) = name.strip_prefix("flock/") {
+            if let Some((run, _)) = rest.split_once('/') {
+                names.insert(run.to_string());
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Ok(rd) = std::fs::read_dir(super::registry::runtime_dir()) {
+        for e in rd.flatten() {
+            names.insert(e.file_name().to_string_lossy().into_owned());
+        }
+    }
+    names
+        .into_iter()
+        .filter_map(|n| RunName::new(&n).ok())
+        .collect()
+}
+
+/// Removes what dead processes left of every run, whatever its name: the
+/// dead nodes' resources everywhere, and the services and registry entry of
+/// every run whose world is dead and that has no live process any more
+/// (the next world to start does this; so does `world clean --all`). A run
+/// with a live world keeps everything but its dead nodes' remains.
+pub fn clean_dead_runs() -> Vec<String> {
+    let mut done = Vec::new();
+    for run in runs_present() {
+        if super::registry::live_world_pid(&run).is_some() {
+            done.extend(
+                cleanup_dead_nodes(&run)
+                    .into_iter()
+                    .map(|n| format!("cleaned dead node {n}")),
+            );
+        } else {
+            done.extend(
+                clean_run(&run)
+                    .into_iter()
+                    .map(|d| format!("run `{run}`: {d}")),
+            );
+        }
+    }
+    done
+}

@@ -125,6 +125,16 @@ pub fn read(run: &RunName) -> Result<Option<WorldRecord>, IpcError> {
 /// the run name.
 pub fn claim(rec: &WorldRecord) -> Result<(), IpcError> {
     let run = RunName::new(&rec.run)?;
+    // two worlds claiming at once: one after the other (the lock goes with
+    // the descriptor, at the end of this function or of the process)
+    let root = runtime_dir();
+    std::fs::create_dir_all(&root)
+        .map_err(|e| IpcError::Registry(format!("{}: {e}", root.display())))?;
+    let _serial = std::fs::File::open(&root)
+        .map_err(|e| IpcError::Registry(format!("{}: {e}", root.display())))?;
+    // SAFETY: flock on a descriptor we own; a failure (no flock on this
+    // file system) leaves the claim as racy as it was.
+    unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&_serial), libc::LOCK_EX) };
     if let Some(old) = read(&run)? {
         if old.pid != rec.pid && old.is_alive() {
             return Err(IpcError::Refused(format!(

@@ -252,6 +252,16 @@ impl LatencyRecorder {
         Ok(())
     }
 
+    /// `latency.csv`'s file, to be written with the run's other files (it
+    /// then only marks its steps itself).
+    pub fn files(&mut self) -> Vec<crate::output::BlockFile> {
+        self.csv
+            .as_mut()
+            .and_then(|c| c.block_file().ok())
+            .into_iter()
+            .collect()
+    }
+
     pub fn finish(&mut self) -> anyhow::Result<()> {
         if let (Some(row), Some(c)) = (self.row.take(), self.csv.as_mut()) {
             c.serialize(row)?;

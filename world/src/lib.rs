@@ -4,6 +4,7 @@
 
 pub mod dispatch;
 pub mod engine;
+pub mod exit;
 pub mod generate;
 pub mod latency;
 pub mod multiprocess;

@@ -822,6 +822,10 @@ impl Controllers for MultiProcess {
         self.latency.world_time(ns)
     }
 
+    fn log_files(&mut self) -> Vec<crate::output::BlockFile> {
+        self.latency.files()
+    }
+
     fn events(&mut self) -> Vec<Event> {
         std::mem::take(&mut self.events)
     }

@@ -16,7 +16,11 @@
 //!   page is cut at its rows), so a half-written last row needs a kill to
 //!   land within the fraction of a microsecond between two page copies of
 //!   that one call;
-//! - `summary.json` is written at the end, atomically (renamed into place).
+//! - every file of a run is written out together ([`WriteGroup`]), and
+//!   `summary.json` after them (atomically: renamed into place), saying
+//!   the step they all end at (`last_step`);
+//! - a failed write (a full disk) names the file and cuts every file back
+//!   to the last step they were all written at: the run stops there.
 
 use crate::engine::World;
 use crate::observe::{StepMetrics, Summary};
@@ -24,229 +28,15 @@ use anyhow::{bail, Context, Result};
 use flock::model::Torque;
 use serde::{Deserialize, Serialize};
 use std::fs::File;
-use std::io::{self, Write};
-use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
-/// Bytes gathered before a block is written out.
-const BLOCK: usize = 64 * 1024;
+mod block;
+mod export;
+pub mod folder;
+pub mod space;
 
-/// Wall time after which gathered bytes are written out at the next step
-/// boundary even if the block is not full.
-pub const COMMIT_EVERY: Duration = Duration::from_millis(100);
-
-/// The page size the kernel cuts an interrupted `write()` at (4 KiB, or a
-/// multiple of it: staying within 4 KiB is safe for larger pages too).
-const PAGE: u64 = 4096;
-
-struct Inner {
-    file: File,
-    /// Bytes gathered, not yet written.
-    buf: Vec<u8>,
-    /// Step boundaries within `buf` (ascending).
-    marks: Vec<usize>,
-    /// Whether the records are newline-terminated rows (CSV), so that a step
-    /// longer than a page can be cut at its rows.
-    rows: bool,
-    /// Bytes written to the file so far (its length).
-    pos: u64,
-    last_write: Instant,
-}
-
-/// A file written in whole steps, in blocks (see the module's notes).
-/// Cloning gives another handle on the same buffer (one for the csv writer,
-/// one to commit).
-#[derive(Clone)]
-pub struct BlockFile {
-    inner: std::rc::Rc<std::cell::RefCell<Inner>>,
-}
-
-impl BlockFile {
-    pub fn create(path: &Path) -> Result<Self> {
-        Self::create_with(path, false)
-    }
-
-    fn create_with(path: &Path, rows: bool) -> Result<Self> {
-        let file =
-            File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        Ok(Self {
-            inner: std::rc::Rc::new(std::cell::RefCell::new(Inner {
-                file,
-                buf: Vec::with_capacity(2 * BLOCK),
-                marks: Vec::new(),
-                rows,
-                pos: 0,
-                last_write: Instant::now(),
-            })),
-        })
-    }
-
-    /// Marks the end of a step in the gathered bytes: a write ends there.
-    pub fn mark(&self) {
-        let mut g = self.inner.borrow_mut();
-        let n = g.buf.len();
-        if n > 0 && g.marks.last() != Some(&n) {
-            g.marks.push(n);
-        }
-    }
-
-    /// Whether the gathered bytes should go out now: a full block, or the
-    /// last write is [`COMMIT_EVERY`] old.
-    pub fn due(&self) -> bool {
-        let g = self.inner.borrow();
-        g.buf.len() >= BLOCK || (!g.buf.is_empty() && g.last_write.elapsed() >= COMMIT_EVERY)
-    }
-
-    /// Writes every gathered byte out (the end of the buffer must be a step
-    /// boundary).
-    pub fn write_out(&self) -> io::Result<()> {
-        self.mark();
-        let mut g = self.inner.borrow_mut();
-        let Inner {
-            file,
-            buf,
-            marks,
-            rows,
-            pos,
-            last_write,
-        } = &mut *g;
-        for seg in segments(*pos, buf, marks, *rows) {
-            file.write_all(&buf[seg.clone()])?;
-            *pos += seg.len() as u64;
-        }
-        buf.clear();
-        marks.clear();
-        *last_write = Instant::now();
-        Ok(())
-    }
-
-    /// At a step boundary: writes the gathered bytes out if they are due
-    /// ([`BlockFile::due`]), or if `force`.
-    pub fn commit(&self, force: bool) -> io::Result<()> {
-        self.mark();
-        if (force && !self.inner.borrow().buf.is_empty()) || self.due() {
-            self.write_out()?;
-        }
-        Ok(())
-    }
-}
-
-/// How the bytes `buf`, about to be appended at file offset `pos`, are cut
-/// into `write()` calls (see the module's notes): each call ends at a step
-/// mark and stays within one page when it can; a step that straddles a page
-/// boundary is one call, unless it is longer than a page, which is then cut
-/// at its rows (`rows`), a straddling row being one call.
-fn segments(pos: u64, buf: &[u8], marks: &[usize], rows: bool) -> Vec<Range<usize>> {
-    let len = buf.len();
-    let mut out = Vec::new();
-    let mut start = 0usize;
-    while start < len {
-        let page_end = start + (PAGE - (pos + start as u64) % PAGE) as usize;
-        if len <= page_end {
-            out.push(start..len);
-            break;
-        }
-        // marks after `start`: the first one past the page boundary ends
-        // the step that straddles it
-        let after = marks.partition_point(|&m| m <= start);
-        let within = marks.partition_point(|&m| m <= page_end);
-        let end = if within > after {
-            // the last step that ends within this page
-            marks[within - 1]
-        } else {
-            let step_end = marks.get(within).copied().unwrap_or(len);
-            if step_end - start <= PAGE as usize || !rows {
-                step_end
-            } else if let Some(r) = buf[start..page_end].iter().rposition(|&b| b == b'\n') {
-                start + r + 1
-            } else {
-                buf[page_end..step_end]
-                    .iter()
-                    .position(|&b| b == b'\n')
-                    .map_or(step_end, |r| page_end + r + 1)
-            }
-        };
-        out.push(start..end);
-        start = end;
-    }
-    out
-}
-
-impl Write for BlockFile {
-    fn write(&mut self, b: &[u8]) -> io::Result<usize> {
-        self.inner.borrow_mut().buf.extend_from_slice(b);
-        Ok(b.len())
-    }
-    fn flush(&mut self) -> io::Result<()> {
-        Ok(())
-    }
-}
-
-/// A csv writer over a [`BlockFile`], with the handle that commits it.
-pub struct CsvOut {
-    w: csv::Writer<BlockFile>,
-    file: BlockFile,
-}
-
-impl CsvOut {
-    pub fn serialize<S: Serialize>(&mut self, row: S) -> csv::Result<()> {
-        self.w.serialize(row)
-    }
-
-    /// At a step boundary: writes the gathered rows out if they are due
-    /// (a full block, or [`COMMIT_EVERY`] since the last write), or `force`.
-    pub fn commit(&mut self, force: bool) -> io::Result<()> {
-        commit(self, force)
-    }
-
-    /// Marks a step boundary (the rows so far are a whole step).
-    fn end_step(&mut self) -> io::Result<()> {
-        self.w.flush()?;
-        self.file.mark();
-        Ok(())
-    }
-}
-
-/// A CSV file written in whole steps, in blocks.
-pub fn csv_out(path: &Path) -> Result<CsvOut> {
-    let file = BlockFile::create_with(path, true)?;
-    Ok(CsvOut {
-        w: csv::WriterBuilder::new().from_writer(file.clone()),
-        file,
-    })
-}
-
-/// [`csv_out`] for rows of type `T`, with the header written out at once:
-/// a run that stops before its first step still leaves files that parse.
-pub fn csv_out_headed<T: Serialize + Default>(path: &Path) -> Result<CsvOut> {
-    headed(BlockFile::create_with(path, true)?, &header_of::<T>()?)
-}
-
-/// A CSV writer on `file` whose `header` is on disk before any row.
-fn headed<I: AsRef<[u8]>>(file: BlockFile, header: impl IntoIterator<Item = I>) -> Result<CsvOut> {
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(file.clone());
-    w.write_record(header)?;
-    w.flush()?;
-    file.write_out()?;
-    Ok(CsvOut { w, file })
-}
-
-/// The CSV header serde gives rows of type `T` (their field names).
-fn header_of<T: Serialize + Default>() -> Result<csv::StringRecord> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.serialize(T::default())?;
-    let bytes = w.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut rd = csv::Reader::from_reader(&bytes[..]);
-    Ok(rd.headers()?.clone())
-}
-
-fn commit(w: &mut CsvOut, force: bool) -> io::Result<()> {
-    w.w.flush()?;
-    w.file.commit(force)
-}
+pub use block::{csv_out, csv_out_headed, BlockFile, CsvOut, WriteError, WriteGroup, COMMIT_EVERY};
+pub use export::{export_csv, ExportError, Exported};
 
 /// Format of the trajectory log.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default)]
@@ -292,8 +82,18 @@ pub struct BinHeader {
     pub ids: Vec<u32>,
 }
 
+/// What a run of `trajectory.bin` version 2 was to log (right after the
+/// header): `world export` tells a cut-short log from a whole one.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct BinPlan {
+    /// The scenario's number of steps K (t_0 … t_K).
+    pub steps: u64,
+    /// `--log-every`.
+    pub every: u64,
+}
+
 pub const BIN_MAGIC: [u8; 8] = *b"FLOCKTRJ";
-pub const BIN_VERSION: u32 = 1;
+pub const BIN_VERSION: u32 = 2;
 
 /// One step of `trajectory.bin`.
 #[derive(Debug, Serialize, Deserialize)]
@@ -349,34 +149,11 @@ pub const RUN_FILES: &[&str] = &[
     "latency.json",
     "latency.csv",
     "scenario.toml",
+    folder::RESERVE_FILE,
 ];
 
 /// The figures' folder of a run (`world plot`).
 pub const FIGURES_DIR: &str = "figures";
-
-/// Makes `dir` ready for a run's files: created if missing, refused if not
-/// empty (unless `force`: then the files of an earlier run, [`RUN_FILES`]
-/// and [`FIGURES_DIR`], are removed, except `keep`), and probed for writing.
-pub fn prepare_run_dir(dir: &Path, force: bool, keep: Option<&Path>) -> Result<()> {
-    prepare_dir(dir, force)?;
-    if !force {
-        return Ok(());
-    }
-    for f in RUN_FILES {
-        let p = dir.join(f);
-        if !p.exists() || keep.is_some_and(|k| same_file(k, &p)) {
-            continue;
-        }
-        std::fs::remove_file(&p)
-            .with_context(|| format!("--force: cannot remove the old {}", p.display()))?;
-    }
-    let figs = dir.join(FIGURES_DIR);
-    if figs.is_dir() {
-        std::fs::remove_dir_all(&figs)
-            .with_context(|| format!("--force: cannot remove the old {}", figs.display()))?;
-    }
-    Ok(())
-}
 
 /// Whether two paths name the same existing file.
 pub fn same_file(a: &Path, b: &Path) -> bool {
@@ -421,20 +198,44 @@ pub struct RunOutput {
     leader: Option<CsvOut>,
     metrics: CsvOut,
     events: Option<CsvOut>,
+    /// Every file of the run (the above and those joined), written together.
+    group: WriteGroup,
     opts: LogOptions,
     decimals: usize,
     tbuf: String,
+    /// The summary as of the last step every file was written at.
+    written: Option<Summary>,
+    /// The write that failed: nothing more is written but the summary.
+    failed: Option<String>,
+    reserve: folder::Reserve,
+}
+
+/// `summary.json`: the run's summary, the step every file ends at, and
+/// what stopped the writing if anything did.
+#[derive(Serialize)]
+struct SummaryFile<'a> {
+    #[serde(flatten)]
+    summary: &'a Summary,
+    /// The last step logged: every file of the run ends at it (none before
+    /// step 0 is logged).
+    last_step: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    write_error: Option<&'a str>,
 }
 
 impl RunOutput {
     pub fn create(dir: &Path, world: &World, opts: LogOptions) -> Result<Self> {
         let sc = &world.scenario;
         let decimals = t_decimals(sc.step);
+        let every = opts.every.max(1);
+        // the reserve first: what the run writes must leave room for it
+        let reserve = folder::Reserve::take(dir);
+        let mut group = WriteGroup::default();
         let traj = match opts.format {
             TrajectoryFormat::Csv => {
-                Trajectory::Csv(Box::new(csv_out_headed::<TrajectoryRow<&str>>(
-                    &dir.join("trajectory.csv"),
-                )?))
+                let mut c = csv_out_headed::<TrajectoryRow<&str>>(&dir.join("trajectory.csv"))?;
+                group.join(c.block_file()?);
+                Trajectory::Csv(Box::new(c))
             }
             TrajectoryFormat::Bincode => {
                 let mut f = BlockFile::create(&dir.join("trajectory.bin"))?;
@@ -445,31 +246,54 @@ impl RunOutput {
                     t_decimals: decimals as u32,
                     ids: sc.ids.clone(),
                 };
-                bincode::serde::encode_into_std_write(&h, &mut f, bincode::config::standard())?;
+                let cfg = bincode::config::standard();
+                bincode::serde::encode_into_std_write(&h, &mut f, cfg)?;
+                let plan = BinPlan {
+                    steps: sc.steps,
+                    every,
+                };
+                bincode::serde::encode_into_std_write(plan, &mut f, cfg)?;
+                f.write_out()?;
+                group.join(f.clone());
                 Trajectory::Bin(f)
             }
         };
         let leader = match sc.leader {
-            Some(_) => Some(csv_out_headed::<LeaderRow>(&dir.join("leader.csv"))?),
+            Some(_) => {
+                let mut c = csv_out_headed::<LeaderRow>(&dir.join("leader.csv"))?;
+                group.join(c.block_file()?);
+                Some(c)
+            }
             None => None,
         };
+        let mut metrics = csv_out_headed::<StepMetrics>(&dir.join("metrics.csv"))?;
+        group.join(metrics.block_file()?);
         Ok(Self {
             dir: dir.to_owned(),
             traj,
             leader,
-            metrics: csv_out_headed::<crate::observe::StepMetrics>(&dir.join("metrics.csv"))?,
+            metrics,
             events: None,
-            opts: LogOptions {
-                every: opts.every.max(1),
-                ..opts
-            },
+            group,
+            opts: LogOptions { every, ..opts },
             decimals,
             tbuf: String::new(),
+            written: None,
+            failed: None,
+            reserve,
         })
     }
 
+    /// Adds a file another part writes in whole steps (`latency.csv`): from
+    /// now on it is written with the others.
+    pub fn join(&mut self, files: impl IntoIterator<Item = BlockFile>) {
+        for f in files {
+            self.group.join(f);
+        }
+    }
+
     /// Logs step k: every robot's state at t_k with its torque, the leader,
-    /// the metrics.
+    /// the metrics (gathered: [`RunOutput::commit`] writes them out).
     pub fn step(&mut self, w: &World, torques: &[Torque], m: &StepMetrics) -> Result<()> {
         use std::fmt::Write as _;
         self.tbuf.clear();
@@ -533,7 +357,7 @@ impl RunOutput {
             })?;
         }
         self.metrics.serialize(m)?;
-        self.commit(false)?;
+        self.end_step()?;
         Ok(())
     }
 
@@ -542,7 +366,9 @@ impl RunOutput {
     pub fn open_events(&mut self) -> Result<()> {
         if self.events.is_none() {
             let file = BlockFile::create(&self.dir.join("events.csv"))?;
-            self.events = Some(headed(file, ["step", "t", "kind", "robot", "detail"])?);
+            let mut c = block::headed(file, ["step", "t", "kind", "robot", "detail"])?;
+            self.group.join(c.block_file()?);
+            self.events = Some(c);
         }
         Ok(())
     }
@@ -556,194 +382,111 @@ impl RunOutput {
         Ok(())
     }
 
-    /// At the end of a step: every file marks it; when any file is due (or
-    /// `force`) they are all written out, so that after a kill every file
-    /// ends at the same step (but for a kill during these few writes).
-    fn commit(&mut self, force: bool) -> io::Result<()> {
-        let mut files: Vec<BlockFile> = Vec::with_capacity(4);
+    /// The end of a step in every file (what is gathered is whole steps).
+    fn end_step(&mut self) -> std::io::Result<()> {
         if let Some(e) = &mut self.events {
             e.end_step()?;
-            files.push(e.file.clone());
         }
         match &mut self.traj {
-            Trajectory::Csv(c) => {
-                c.end_step()?;
-                files.push(c.file.clone());
-            }
-            Trajectory::Bin(f) => {
-                f.mark();
-                files.push(f.clone());
-            }
+            Trajectory::Csv(c) => c.end_step()?,
+            Trajectory::Bin(f) => f.mark(),
         }
         if let Some(l) = &mut self.leader {
             l.end_step()?;
-            files.push(l.file.clone());
         }
-        self.metrics.end_step()?;
-        files.push(self.metrics.file.clone());
-        if force || files.iter().any(BlockFile::due) {
-            for f in &files {
-                f.write_out()?;
-            }
+        self.metrics.end_step()
+    }
+
+    /// At a step boundary, with `summary` as of that step: when any file is
+    /// due (a full block, or [`COMMIT_EVERY`] since the last write), or
+    /// `force`, writes every file out, then `summary.json`; so after a kill
+    /// every file ends at the same step and the summary says which one.
+    ///
+    /// A failed write cuts every file back to the last step they were all
+    /// written at and names the file; nothing more is written then but the
+    /// summary ([`RunOutput::finish`]).
+    pub fn commit(&mut self, summary: &Summary, force: bool) -> Result<(), WriteError> {
+        if self.failed.is_some() {
+            return Ok(());
+        }
+        self.end_step().map_err(|source| WriteError {
+            path: self.dir.clone(),
+            source,
+        })?;
+        let wrote = self.group.commit(force).inspect_err(|e| {
+            self.failed = Some(e.to_string());
+        })?;
+        // the first summary as soon as it can say what the files hold
+        if wrote || (self.written.is_none() && !self.group.pending()) {
+            // (a kill between the files and the summary leaves the summary
+            // one write behind: the few microseconds of these two calls)
+            write_summary_file(&self.dir, summary, None).map_err(|e| {
+                self.group.roll_back();
+                self.failed = Some(e.to_string());
+                e
+            })?;
+            self.written = Some(summary.clone());
         }
         Ok(())
     }
 
-    /// Writes what is left and the summary.
+    /// The write that failed, if one did.
+    pub fn failure(&self) -> Option<&str> {
+        self.failed.as_deref()
+    }
+
+    /// Writes what is left and the summary. After a failed write, the
+    /// summary is the one of the last step every file holds, marked not
+    /// completed, with the error (room for it was kept).
     pub fn finish(&mut self, summary: &Summary) -> Result<()> {
-        self.commit(true)?;
-        write_summary(&self.dir, summary)
+        let r = self.commit(summary, true);
+        self.reserve.release();
+        let Some(err) = self.failed.clone() else {
+            return r.map_err(Into::into);
+        };
+        let mut s = self.written.clone().unwrap_or_else(|| summary.clone());
+        s.completed = false;
+        s.wall_seconds = summary.wall_seconds;
+        s.processes.clone_from(&summary.processes);
+        write_summary_file(&self.dir, &s, Some(&err))?;
+        Ok(())
     }
 }
 
 /// Writes `summary.json` (atomically: a temporary file renamed into place).
 pub fn write_summary(dir: &Path, summary: &Summary) -> Result<()> {
-    let tmp = dir.join(".summary.json.tmp");
-    let text = serde_json::to_string_pretty(summary)? + "\n";
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, dir.join("summary.json"))?;
-    Ok(())
+    Ok(write_summary_file(dir, summary, None)?)
 }
 
-/// Turns `trajectory.bin` into `trajectory.csv` (the same bytes a CSV run writes).
-pub fn export_csv(dir: &Path) -> Result<PathBuf> {
-    let bin = dir.join("trajectory.bin");
-    let f = File::open(&bin).with_context(|| format!("cannot open {}", bin.display()))?;
-    let mut r = io::BufReader::new(f);
-    let cfg = bincode::config::standard();
-    let h: BinHeader = bincode::serde::decode_from_std_read(&mut r, cfg)
-        .with_context(|| format!("{} has no valid header", bin.display()))?;
-    if h.magic != BIN_MAGIC || h.version != BIN_VERSION {
-        bail!("{} is not a trajectory log of this version", bin.display());
-    }
-    let out = dir.join("trajectory.csv");
-    let mut c = csv_out(&out)?;
-    let mut t = String::new();
-    loop {
-        let rec: BinStep = match bincode::serde::decode_from_std_read(&mut r, cfg) {
-            Ok(r) => r,
-            Err(bincode::error::DecodeError::UnexpectedEnd { .. }) => break,
-            Err(bincode::error::DecodeError::Io { inner, .. })
-                if inner.kind() == io::ErrorKind::UnexpectedEof =>
-            {
-                break
-            }
-            Err(e) => bail!("{}: damaged record: {e}", bin.display()),
-        };
-        use std::fmt::Write as _;
-        t.clear();
-        write!(t, "{:.*}", h.t_decimals as usize, rec.k as f64 * h.step).ok();
-        for (id, s) in rec.rows {
-            c.serialize(TrajectoryRow {
-                t: t.as_str(),
-                id,
-                x: s[0],
-                y: s[1],
-                theta: s[2],
-                v: s[3],
-                omega: s[4],
-                tau_r: s[5],
-                tau_l: s[6],
-            })?;
-        }
-        commit(&mut c, false)?;
-    }
-    commit(&mut c, true)?;
-    Ok(out)
+fn write_summary_file(
+    dir: &Path,
+    summary: &Summary,
+    error: Option<&str>,
+) -> Result<(), WriteError> {
+    let tmp = dir.join(".summary.json.tmp");
+    let file = SummaryFile {
+        summary,
+        last_step: summary.steps_logged.checked_sub(1),
+        write_error: error,
+    };
+    let text = serde_json::to_string_pretty(&file).map_err(std::io::Error::other);
+    let err = |path: &Path| {
+        let path = path.to_owned();
+        move |source| WriteError { path, source }
+    };
+    std::fs::write(&tmp, text.map_err(err(&tmp))? + "\n").map_err(err(&tmp))?;
+    std::fs::rename(&tmp, dir.join("summary.json")).map_err(err(&dir.join("summary.json")))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use proptest::prelude::*;
-
-    /// Steps of rows, as bytes, with the step marks.
-    fn steps_of(rows: &[Vec<usize>]) -> (Vec<u8>, Vec<usize>) {
-        let mut buf = Vec::new();
-        let mut marks = Vec::new();
-        for step in rows {
-            for &len in step {
-                buf.extend(std::iter::repeat_n(b'x', len.max(1) - 1));
-                buf.push(b'\n');
-            }
-            marks.push(buf.len());
-        }
-        (buf, marks)
-    }
-
-    fn page(pos: u64, at: usize) -> u64 {
-        (pos + at as u64) / PAGE
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig { cases: 400, failure_persistence: None, ..ProptestConfig::default() })]
-
-        /// Every write ends at a step (or, in a step longer than a page, at
-        /// a row) and crosses no page boundary unless it is one straddling
-        /// step no longer than a page, or one row.
-        #[test]
-        fn writes_end_at_steps_and_stay_within_pages(
-            pos in 0u64..20_000,
-            rows in proptest::collection::vec(proptest::collection::vec(1usize..300, 1..40), 1..60),
-        ) {
-            let (buf, marks) = steps_of(&rows);
-            let segs = segments(pos, &buf, &marks, true);
-            let mut at = 0;
-            for s in &segs {
-                prop_assert_eq!(s.start, at);
-                prop_assert!(s.end > s.start);
-                at = s.end;
-                let step_end = marks.binary_search(&s.end).is_ok();
-                let row_end = buf[s.end - 1] == b'\n';
-                prop_assert!(step_end || row_end);
-                // the step this write belongs to
-                let k = marks.partition_point(|&m| m <= s.start);
-                let step_start = if k == 0 { 0 } else { marks[k - 1] };
-                let long_step = marks[k] - step_start > PAGE as usize;
-                if !long_step {
-                    prop_assert!(step_end, "a short step is written whole: {s:?}");
-                }
-                if page(pos, s.start) != page(pos, s.end - 1) {
-                    let one_step = !marks.iter().any(|&m| m > s.start && m < s.end)
-                        && s.len() <= PAGE as usize;
-                    let one_row = !buf[s.start..s.end - 1].contains(&b'\n');
-                    prop_assert!(one_step || one_row, "{s:?} crosses a page");
-                }
-            }
-            prop_assert_eq!(at, buf.len());
-        }
-    }
 
     fn tmp(name: &str) -> PathBuf {
         let d = std::env::temp_dir().join(format!("flock-output-{}-{name}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         std::fs::create_dir_all(&d).unwrap();
         d
-    }
-
-    #[test]
-    fn a_block_goes_out_when_full_or_after_100_ms() {
-        let d = tmp("timer");
-        let p = d.join("f.csv");
-        let t = Instant::now();
-        let mut c = csv_out(&p).unwrap();
-        c.serialize(("a", 1)).unwrap();
-        c.commit(false).unwrap();
-        if t.elapsed() < COMMIT_EVERY {
-            assert_eq!(std::fs::metadata(&p).unwrap().len(), 0, "written too early");
-        }
-        std::thread::sleep(COMMIT_EVERY + Duration::from_millis(20));
-        c.serialize(("b", 2)).unwrap();
-        c.commit(false).unwrap();
-        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,1\nb,2\n");
-        // a full block goes out at once
-        for k in 0..10_000 {
-            c.serialize(("c", k)).unwrap();
-        }
-        c.commit(false).unwrap();
-        let text = std::fs::read_to_string(&p).unwrap();
-        assert!(text.ends_with("c,9999\n"), "{}", text.len());
-        std::fs::remove_dir_all(d).ok();
     }
 
     #[test]
@@ -763,6 +506,7 @@ mod tests {
             w.sense(|_, _, _| {});
             let m = obs.observe(&w);
             o.step(&w, &torques, &m).unwrap();
+            o.commit(&obs.summary, false).unwrap();
             w.integrate(&torques).unwrap();
             let count = |f: &str| std::fs::read_to_string(d.join(f)).unwrap().lines().count();
             let now = (
@@ -775,6 +519,12 @@ mod tests {
                 let steps = now.1.saturating_sub(1);
                 assert_eq!(now.0.saturating_sub(1), 10 * steps);
                 assert_eq!(now.2.saturating_sub(1), steps);
+                // and the summary says which step that is
+                if steps > 0 {
+                    let text = std::fs::read_to_string(d.join("summary.json")).unwrap();
+                    let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+                    assert_eq!(s["last_step"], steps as u64 - 1, "{text}");
+                }
                 last = now;
             }
         }

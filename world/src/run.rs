@@ -38,6 +38,12 @@ pub trait Controllers {
     fn report(&self) -> Option<ProcessReport> {
         None
     }
+    /// Files the controllers write a row of at each step (`latency.csv`):
+    /// the run writes them out with its own, so that every file ends at
+    /// the same step.
+    fn log_files(&mut self) -> Vec<crate::output::BlockFile> {
+        Vec::new()
+    }
 }
 
 /// Flocks at least this large have their control laws evaluated on all cores.
@@ -83,23 +89,26 @@ impl Progress for () {}
 #[derive(Debug)]
 pub struct Outcome {
     pub summary: Summary,
+    /// A write that failed and stopped the run (every file ends at the
+    /// last step they were all written at; `summary.json` says which).
+    pub write_error: Option<String>,
 }
 
 impl Outcome {
-    /// Exit code of the command: 0 completed, 3 diverged, 130 interrupted.
+    /// Exit code of the command ([`crate::exit`]): 0 completed, 3 diverged,
+    /// 4 a write failed, 130 interrupted.
     pub fn exit_code(&self) -> i32 {
-        if self.summary.diverged.is_some() {
-            3
+        if self.write_error.is_some() {
+            crate::exit::INCOMPLETE
+        } else if self.summary.diverged.is_some() {
+            crate::exit::DIVERGED
         } else if !self.summary.completed {
-            130
+            crate::exit::INTERRUPTED
         } else {
-            0
+            crate::exit::OK
         }
     }
 }
-
-/// How often `summary.json` is rewritten while a run goes.
-const SUMMARY_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// Runs the world to its end (or its divergence, or `stop`).
 pub fn run(
@@ -114,9 +123,13 @@ pub fn run(
     let mut obs = Observer::new(&world, mode);
     let mut torques: Vec<Torque> = vec![[0.0, 0.0]; world.n()];
     let collision_distance = 2.0 * world.scenario.params.body_radius();
-    let mut last_summary: Option<Instant> = None;
+    out.join(ctl.log_files());
     let result = (|| -> Result<()> {
         loop {
+            // every file holds the steps before this one: written out
+            // together when due, then the summary of them
+            obs.summary.wall_seconds = start.elapsed().as_secs_f64();
+            out.commit(&obs.summary, false)?;
             if let Some(l) = ctl.begin_step(&world)? {
                 world.set_leader(l);
             }
@@ -135,12 +148,6 @@ pub fn run(
             }
             let m = obs.observe(&world);
             out.step(&world, &torques, &m)?;
-            if last_summary.is_none_or(|t: Instant| t.elapsed() >= SUMMARY_EVERY) {
-                // a run killed now still leaves a summary of what it did
-                obs.summary.wall_seconds = start.elapsed().as_secs_f64();
-                crate::output::write_summary(&out.dir, &obs.summary)?;
-                last_summary = Some(Instant::now());
-            }
             progress.step(&world);
             if world.finished() {
                 ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
@@ -163,11 +170,29 @@ pub fn run(
     obs.summary.wall_seconds = start.elapsed().as_secs_f64();
     let fin = ctl.finish(&world);
     obs.summary.processes = ctl.report();
-    out.finish(&obs.summary)?;
+    let finished = out.finish(&obs.summary);
+    if let Some(e) = out.failure() {
+        // the run stopped at the last step every file holds: not an error
+        // of the run, an outcome (exit code 4)
+        let write_error = Some(e.to_string());
+        if let Err(e) = fin {
+            eprintln!("warning: {e:#}");
+        }
+        if let Err(e) = finished {
+            eprintln!("warning: {e:#}");
+        }
+        obs.summary.completed = false;
+        return Ok(Outcome {
+            summary: obs.summary,
+            write_error,
+        });
+    }
+    finished?;
     result?;
     fin?;
     Ok(Outcome {
         summary: obs.summary,
+        write_error: None,
     })
 }
 

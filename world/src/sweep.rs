@@ -418,8 +418,10 @@ impl Sweep {
     /// before anything runs.
     pub fn new(args: &SweepArgs) -> Result<Self> {
         let path = &args.scenario;
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+        let text =
+            flock::textfile::read_regular(path, flock::textfile::MAX_INPUT_BYTES).map_err(|e| {
+                crate::exit::BadInput(format!("cannot read scenario file {}: {e}", path.display()))
+            })?;
         let base: DocumentMut = text
             .parse()
             .map_err(|e| anyhow!("{}: {e}", path.display()))?;

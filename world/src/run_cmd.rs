@@ -1,0 +1,365 @@
+//! `world run`: the options, the refusals before anything is touched, and
+//! the run itself.
+
+use anyhow::{Context, Result};
+use flock::ipc::registry::{self, WorldRecord};
+use flock::ipc::{signal, RunName};
+use std::path::PathBuf;
+use std::time::Duration;
+use world::dispatch::{self, Window};
+use world::multiprocess::{self, LostPolicy, MultiProcess, Timing};
+use world::output::{self, LogOptions, TrajectoryFormat};
+use world::{engine::World, exit, run};
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Wait each step for every live agent; as fast as the machine allows.
+    Lockstep,
+    /// A fixed period against absolute deadlines.
+    Realtime,
+}
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The scenario file (TOML).
+    scenario: PathBuf,
+    /// Run every controller inside this process (no agent processes); the
+    /// default when no --mode is given.
+    #[arg(long, conflicts_with = "mode")]
+    in_process: bool,
+    /// Multi-process run: each robot's controller is an `agent` process.
+    #[arg(long, value_enum)]
+    mode: Option<Mode>,
+    /// Run name of a multi-process run (default: the scenario's name).
+    #[arg(long)]
+    run: Option<String>,
+    /// Output folder (created; must be empty unless --force).
+    #[arg(long)]
+    out: PathBuf,
+    /// Overwrite a non-empty output folder (never one a live world writes).
+    #[arg(long)]
+    force: bool,
+    /// Refuse a run expected to write more than this many gigabytes.
+    #[arg(long, default_value_t = output::space::DEFAULT_MAX_GB, value_parser = max_gb)]
+    max_output_gb: f64,
+    /// Trajectory log format.
+    #[arg(long, value_enum, default_value_t = TrajectoryFormat::Csv)]
+    log_format: TrajectoryFormat,
+    /// Log the trajectory every k-th step only (metrics: every step).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    log_every: u64,
+    /// No summary on standard output.
+    #[arg(long, short)]
+    quiet: bool,
+    /// Run even if the initial proximity graph is not connected (or the
+    /// leader is out of everyone's reach), which breaks the thesis's assumption.
+    #[arg(long)]
+    allow_disconnected: bool,
+    /// Seconds to wait for every agent and the leader to appear.
+    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
+    startup_timeout: f64,
+    /// Draw the figures into <out>/figures/ at the end.
+    #[arg(long)]
+    plot: bool,
+    /// What happens to a robot whose agent is gone: brake (rest), coast
+    /// (zero torque) or remove; default: the scenario's `processes.lost`.
+    #[arg(long, value_parser = parse_lost)]
+    lost: Option<LostPolicy>,
+    /// Realtime: milliseconds kept free at the end of each period for the
+    /// world's own work (torques must arrive before period − margin); at
+    /// most 90 % of the period.
+    #[arg(long, default_value_t = 1.0, value_parser = margin_ms)]
+    margin_ms: f64,
+    /// How many neighbourhoods are out at once: `all`, or a count. Default:
+    /// 4 in realtime runs of up to 100 agents (each agent's round trip stays
+    /// near a bare ping-pong), `all` otherwise (lockstep: the fastest; big
+    /// realtime flocks: fewest missed deadlines). The trajectory does not
+    /// depend on it.
+    #[arg(long)]
+    window: Option<Window>,
+}
+
+/// The progress bar, fed with the live agents and misses of a multi-process run.
+struct LiveBar {
+    bar: world::progress::Bar,
+    live: Option<multiprocess::Live>,
+}
+
+impl run::Progress for LiveBar {
+    fn step(&mut self, w: &World) {
+        if let Some(l) = &self.live {
+            use std::sync::atomic::Ordering::Relaxed;
+            self.bar.set_agents(l.agents.load(Relaxed), l.total);
+            self.bar.set_misses(l.misses.load(Relaxed));
+        }
+        self.bar.step(w);
+    }
+}
+
+fn parse_lost(s: &str) -> Result<LostPolicy, String> {
+    match s {
+        "brake" => Ok(LostPolicy::Brake),
+        "coast" => Ok(LostPolicy::Coast),
+        "remove" => Ok(LostPolicy::Remove),
+        _ => Err(format!("`{s}` is not a policy: brake, coast or remove")),
+    }
+}
+
+/// `--margin-ms`: a number of milliseconds, at most a minute (the period
+/// it must stay below is checked against the scenario).
+fn margin_ms(s: &str) -> Result<f64, String> {
+    let v = flock::cli::millis(s)?;
+    if v > MAX_MARGIN_MS {
+        return Err(format!(
+            "{v} ms is not a margin within a control period (at most {MAX_MARGIN_MS} ms)"
+        ));
+    }
+    Ok(v)
+}
+
+const MAX_MARGIN_MS: f64 = 60_000.0;
+
+/// `--max-output-gb`: a positive number of gigabytes.
+fn max_gb(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("`{s}` is not a positive number of gigabytes")),
+    }
+}
+
+pub fn run_cmd(a: RunArgs) -> Result<i32> {
+    let scenario = flock::Scenario::load(&a.scenario)?;
+    if let Some(problem) = scenario.initial_graph_problem() {
+        if a.allow_disconnected {
+            eprintln!("warning: {}: {problem}", a.scenario.display());
+        } else {
+            eprintln!(
+                "error: {}: {problem}; pass --allow-disconnected to run it anyway",
+                a.scenario.display()
+            );
+            return Ok(exit::BAD_INPUT);
+        }
+    }
+    if a.mode.is_some() && scenario.reading.sampling == flock::scenario::Sampling::Continuous {
+        eprintln!(
+            "error: {}: reading.sampling = \"continuous\" works in the in-process engine only (--in-process); multi-process runs hold each torque over the step (zoh)",
+            a.scenario.display()
+        );
+        return Ok(exit::BAD_INPUT);
+    }
+    let period_ms = scenario.step * 1000.0;
+    if a.mode == Some(Mode::Realtime) && a.margin_ms > 0.9 * period_ms {
+        eprintln!(
+            "error: --margin-ms {} leaves the agents no time: the period is {period_ms} ms and the margin may be at most 90 % of it ({} ms)",
+            a.margin_ms,
+            0.9 * period_ms
+        );
+        return Ok(exit::BAD_INPUT);
+    }
+    let run_name = match &a.run {
+        Some(r) => match RunName::new(r) {
+            Ok(n) => n,
+            Err(e) => {
+                eprintln!("error: --run: {e}");
+                return Ok(exit::BAD_INPUT);
+            }
+        },
+        None => RunName::from_scenario_name(&scenario.name),
+    };
+    // every refusal before anything is touched: the size of the run, the
+    // run name, the output folder (locked, then checked), the free space
+    let est = output::space::estimate(&scenario, a.log_format, a.log_every, a.mode.is_some());
+    output::space::check_limit(est, a.max_output_gb)?;
+    let scenario_path = std::fs::canonicalize(&a.scenario)
+        .unwrap_or_else(|_| a.scenario.clone())
+        .to_string_lossy()
+        .into_owned();
+    let record = a.mode.map(|m| {
+        WorldRecord::with_path(
+            &run_name,
+            scenario.ids.clone(),
+            scenario.leader.is_some(),
+            if m == Mode::Realtime {
+                "realtime"
+            } else {
+                "lockstep"
+            },
+            &scenario.name,
+            &scenario_path,
+        )
+    });
+    if record.is_some() {
+        if let Some(pid) = registry::live_world_pid(&run_name) {
+            return Err(flock::ipc::IpcError::Refused(format!(
+                "a world of run `{run_name}` is already running (pid {pid}); give this run another name with --run"
+            ))
+            .into());
+        }
+    }
+    let mut lock = output::folder::claim(&a.out, a.force)?;
+    let reclaimed = if a.force {
+        output::folder::old_run_bytes(&a.out)
+    } else {
+        0
+    };
+    output::space::check_free(est, &a.out, reclaimed)?;
+    // the run name is ours from here (a world that started meanwhile is
+    // refused here, its folder untouched)
+    let _claim = match &record {
+        Some(rec) => {
+            registry::claim(rec)?;
+            Some(ReleaseRun(run_name.clone()))
+        }
+        None => None,
+    };
+    lock.stamp(Some(run_name.as_str()))
+        .with_context(|| format!("cannot write {}", a.out.join(".lock").display()))?;
+    if a.force {
+        output::folder::remove_old_run(&a.out, Some(&a.scenario))?;
+    }
+    // keep the scenario beside its results (the plots read it) — unless it
+    // is that very file (a run repeated in its own folder)
+    let copy = a.out.join("scenario.toml");
+    if !output::same_file(&a.scenario, &copy) {
+        std::fs::copy(&a.scenario, &copy)
+            .with_context(|| format!("cannot copy the scenario into {}", a.out.display()))?;
+    }
+    if a.mode.is_some() {
+        // what dead worlds of any run left in shared memory
+        let cleaned = flock::ipc::cleanup::clean_dead_runs();
+        if !cleaned.is_empty() && !a.quiet {
+            eprintln!(
+                "world: removed what dead processes left ({} items; `world clean --all` lists them)",
+                cleaned.len()
+            );
+        }
+    }
+    signal::install();
+    let step = scenario.step;
+    let world = World::new(scenario);
+    let opts = LogOptions {
+        format: a.log_format,
+        every: a.log_every,
+    };
+    let mut out = output::RunOutput::create(&a.out, &world, opts)?;
+    let mut live = None;
+    let (mut ctl, mode): (Box<dyn run::Controllers>, &str) = match a.mode {
+        None => (Box::new(run::InProcess), "in-process"),
+        Some(m) => {
+            let timing = match m {
+                Mode::Lockstep => Timing::Lockstep,
+                Mode::Realtime => Timing::Realtime {
+                    period: Duration::from_secs_f64(step),
+                    margin: Duration::from_secs_f64(a.margin_ms / 1000.0),
+                },
+            };
+            let mp = multiprocess::Options {
+                run: run_name.clone(),
+                timing,
+                startup_timeout: Duration::from_secs_f64(a.startup_timeout),
+                stall_check: Duration::from_millis(50),
+                lost: a.lost.unwrap_or(world.scenario.file.processes.lost),
+                brake_time: world.scenario.file.processes.brake_time,
+                latency_dir: Some(a.out.clone()),
+                answer_timeout: Duration::from_secs(1),
+                window: a
+                    .window
+                    .unwrap_or_else(|| dispatch::default_window(m == Mode::Realtime, world.n())),
+                scenario_path: scenario_path.clone(),
+            };
+            out.open_events()?;
+            if !a.quiet {
+                eprintln!(
+                    "world: run `{run_name}` ({}), waiting for {} agents{}",
+                    timing.name(),
+                    world.n(),
+                    if world.scenario.leader.is_some() {
+                        " and the leader"
+                    } else {
+                        ""
+                    }
+                );
+            }
+            let ctl = match MultiProcess::start(&world, mp, &signal::requested) {
+                Ok(c) => c,
+                Err(_) if signal::requested() => {
+                    // Ctrl-C before the first step: a clean stop, as later on
+                    eprintln!(
+                        "world: stopped while waiting for the agents; nothing was simulated ({} holds the empty files)",
+                        a.out.display()
+                    );
+                    return Ok(0);
+                }
+                Err(e) => return Err(e),
+            };
+            live = Some(ctl.live());
+            (Box::new(ctl), timing.name())
+        }
+    };
+    let mut bar = LiveBar {
+        bar: world::progress::Bar::new(a.quiet),
+        live,
+    };
+    let outcome = run::run(
+        world,
+        ctl.as_mut(),
+        &mut out,
+        mode,
+        &mut bar,
+        &signal::requested,
+    )?;
+    bar.bar.clear();
+    drop(ctl);
+    if a.plot {
+        match world::plot::plot_run(&a.out, &world::plot::PlotOptions::default()) {
+            Ok(files) if !a.quiet => println!(
+                "  figures: {} files in {}",
+                files.len(),
+                a.out.join("figures").display()
+            ),
+            Ok(_) => {}
+            Err(e) => eprintln!("warning: the figures could not be drawn: {e}"),
+        }
+    }
+    if !a.quiet {
+        print!("{}", run::describe(&outcome.summary));
+        println!("  output: {}", a.out.display());
+    }
+    if let Some(e) = &outcome.write_error {
+        eprintln!(
+            "error: {e}; the run stopped, every file ends at step {} (see {})",
+            last_step(&a.out),
+            a.out.join("summary.json").display()
+        );
+    }
+    if let Some(d) = &outcome.summary.diverged {
+        eprintln!(
+            "error: {d}; the log up to t = {} s is kept in {}",
+            outcome.summary.t_end,
+            a.out.display()
+        );
+    }
+    Ok(match outcome.exit_code() {
+        // an interrupted multi-process run still ends cleanly (SIGINT/SIGTERM)
+        130 if a.mode.is_some() => 0,
+        c => c,
+    })
+}
+
+/// Releases the run name on every way out of `world run`.
+struct ReleaseRun(RunName);
+
+impl Drop for ReleaseRun {
+    fn drop(&mut self) {
+        registry::release(&self.0);
+    }
+}
+
+/// The step `summary.json` says every file ends at.
+fn last_step(dir: &std::path::Path) -> String {
+    std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v["last_step"].as_u64())
+        .map_or("none".into(), |k| k.to_string())
+}

@@ -831,11 +831,19 @@ impl Controllers for MultiProcess {
     }
 
     fn finish(&mut self, _w: &World) -> Result<()> {
-        self.latency.finish()?;
-        if let Some(d) = &self.opts.latency_dir {
-            let text = serde_json::to_string_pretty(&self.latency.report())? + "\n";
-            std::fs::write(d.join("latency.json"), text)?;
-        }
+        // (the processes are told to stop even if this fails: a full disk)
+        let written = self
+            .latency
+            .finish()
+            .and_then(|()| match &self.opts.latency_dir {
+                Some(d) => {
+                    let p = d.join("latency.json");
+                    let text = serde_json::to_string_pretty(&self.latency.report())? + "\n";
+                    std::fs::write(&p, text)
+                        .with_context(|| format!("cannot write {}", p.display()))
+                }
+                None => Ok(()),
+            });
         if let Some(h) = self.cleaner.take() {
             let _ = h.join();
         }
@@ -856,7 +864,7 @@ impl Controllers for MultiProcess {
                 ..Default::default()
             });
         }
-        Ok(())
+        written
     }
 
     fn report(&self) -> Option<ProcessReport> {

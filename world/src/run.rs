@@ -168,17 +168,16 @@ pub fn run(
     })();
     // whatever happened, keep what was simulated
     obs.summary.wall_seconds = start.elapsed().as_secs_f64();
-    let fin = ctl.finish(&world);
-    obs.summary.processes = ctl.report();
-    let finished = out.finish(&obs.summary);
     if let Some(e) = out.failure() {
         // the run stopped at the last step every file holds: not an error
-        // of the run, an outcome (exit code 4)
+        // of the run, an outcome (exit code 4); the summary first, into
+        // the room kept for it, then the processes are told to stop
         let write_error = Some(e.to_string());
-        if let Err(e) = fin {
+        obs.summary.processes = ctl.report();
+        if let Err(e) = out.finish(&obs.summary) {
             eprintln!("warning: {e:#}");
         }
-        if let Err(e) = finished {
+        if let Err(e) = ctl.finish(&world) {
             eprintln!("warning: {e:#}");
         }
         obs.summary.completed = false;
@@ -187,7 +186,17 @@ pub fn run(
             write_error,
         });
     }
-    finished?;
+    let fin = ctl.finish(&world);
+    obs.summary.processes = ctl.report();
+    out.finish(&obs.summary)?;
+    if let Some(e) = out.failure() {
+        // the last write failed
+        obs.summary.completed = false;
+        return Ok(Outcome {
+            write_error: Some(e.to_string()),
+            summary: obs.summary,
+        });
+    }
     result?;
     fin?;
     Ok(Outcome {

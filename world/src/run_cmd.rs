@@ -196,13 +196,14 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
             .into());
         }
     }
-    let mut lock = output::folder::claim(&a.out, a.force)?;
+    // (read only: what --force would give back counts as free)
     let reclaimed = if a.force {
         output::folder::old_run_bytes(&a.out)
     } else {
         0
     };
     output::space::check_free(est, &a.out, reclaimed)?;
+    let mut lock = output::folder::claim(&a.out, a.force)?;
     // the run name is ours from here (a world that started meanwhile is
     // refused here, its folder untouched)
     let _claim = match &record {

@@ -336,3 +336,30 @@ fn a_full_disk_is_refused_before_the_run_or_stops_it_at_a_whole_step() {
     drop(procs);
     assert_clean(&run);
 }
+
+#[test]
+fn the_leader_refuses_a_fifo_or_dev_zero_as_its_scenario_at_once() {
+    let dir = TempDir::new("leaderfifo");
+    let fifo = dir.path().join("scenario.toml");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a plain mkfifo on a path we own.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    for (path, says) in [
+        (fifo.as_path(), "named pipe"),
+        (Path::new("/dev/zero"), "character device"),
+    ] {
+        let mut procs = Procs::default();
+        procs.spawn(
+            "leader",
+            leader_cmd(&unique_run("leaderfifo"), path).stderr(Stdio::piped()),
+        );
+        let st = procs
+            .wait("leader", Duration::from_secs(20))
+            .expect("the leader does not hang on it");
+        assert_eq!(st.code(), Some(2));
+        let mut err = String::new();
+        std::io::Read::read_to_string(procs.get("leader").stderr.as_mut().unwrap(), &mut err)
+            .unwrap();
+        assert!(err.contains(says), "{err}");
+    }
+}

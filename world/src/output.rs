@@ -420,12 +420,12 @@ impl RunOutput {
         if wrote || (self.written.is_none() && !self.group.pending()) {
             // (a kill between the files and the summary leaves the summary
             // one write behind: the few microseconds of these two calls)
-            write_summary_file(&self.dir, summary, None).map_err(|e| {
-                self.group.roll_back();
-                self.failed = Some(e.to_string());
-                e
-            })?;
+            // (the files hold this step whether or not its summary can be
+            // written: the failure's summary will say it)
             self.written = Some(summary.clone());
+            write_summary_file(&self.dir, summary, None).inspect_err(|e| {
+                self.failed = Some(e.to_string());
+            })?;
         }
         Ok(())
     }

@@ -413,21 +413,33 @@ impl RunOutput {
             path: self.dir.clone(),
             source,
         })?;
-        let wrote = self.group.commit(force).inspect_err(|e| {
-            self.failed = Some(e.to_string());
-        })?;
+        let due = force || self.group.due();
         // the first summary as soon as it can say what the files hold
-        if wrote || (self.written.is_none() && !self.group.pending()) {
-            // (a kill between the files and the summary leaves the summary
-            // one write behind: the few microseconds of these two calls)
-            // (the files hold this step whether or not its summary can be
-            // written: the failure's summary will say it)
-            self.written = Some(summary.clone());
-            write_summary_file(&self.dir, summary, None).inspect_err(|e| {
-                self.failed = Some(e.to_string());
-            })?;
+        let first = self.written.is_none() && !self.group.pending();
+        if !(due || first) {
+            return Ok(());
         }
-        Ok(())
+        // the summary is staged before the files are written and renamed
+        // into place right after them: a kill between the two (one rename
+        // call) leaves it one write behind
+        let staged = stage_summary(&self.dir, summary, None).inspect_err(|e| {
+            self.failed = Some(e.to_string());
+        });
+        let wrote = self.group.commit(due).inspect_err(|e| {
+            self.failed = Some(e.to_string());
+        });
+        if let Err(e) = wrote {
+            if let Ok(tmp) = &staged {
+                let _ = std::fs::remove_file(tmp);
+            }
+            return Err(e);
+        }
+        // (the files hold this step whether or not its summary can be
+        // written: the failure's summary will say it)
+        self.written = Some(summary.clone());
+        publish_summary(&self.dir, &staged?).inspect_err(|e| {
+            self.failed = Some(e.to_string());
+        })
     }
 
     /// The write that failed, if one did.
@@ -463,19 +475,34 @@ fn write_summary_file(
     summary: &Summary,
     error: Option<&str>,
 ) -> Result<(), WriteError> {
+    publish_summary(dir, &stage_summary(dir, summary, error)?)
+}
+
+/// Writes `summary.json`'s next text into a temporary file.
+fn stage_summary(
+    dir: &Path,
+    summary: &Summary,
+    error: Option<&str>,
+) -> Result<PathBuf, WriteError> {
     let tmp = dir.join(".summary.json.tmp");
     let file = SummaryFile {
         summary,
         last_step: summary.steps_logged.checked_sub(1),
         write_error: error,
     };
-    let text = serde_json::to_string_pretty(&file).map_err(std::io::Error::other);
-    let err = |path: &Path| {
-        let path = path.to_owned();
-        move |source| WriteError { path, source }
+    let err = |source| WriteError {
+        path: tmp.clone(),
+        source,
     };
-    std::fs::write(&tmp, text.map_err(err(&tmp))? + "\n").map_err(err(&tmp))?;
-    std::fs::rename(&tmp, dir.join("summary.json")).map_err(err(&dir.join("summary.json")))
+    let text = serde_json::to_string_pretty(&file).map_err(|e| err(std::io::Error::other(e)))?;
+    std::fs::write(&tmp, text + "\n").map_err(err)?;
+    Ok(tmp)
+}
+
+/// Renames the staged summary into place.
+fn publish_summary(dir: &Path, tmp: &Path) -> Result<(), WriteError> {
+    let path = dir.join("summary.json");
+    std::fs::rename(tmp, &path).map_err(|source| WriteError { path, source })
 }
 
 #[cfg(test)]

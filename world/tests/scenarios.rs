@@ -168,7 +168,12 @@ fn literal_ch5_stays_finite_but_loses_edges_and_consensus() {
 
 #[test]
 fn runs_are_deterministic() {
-    let (_, a) = run_file("thesis-ch7.toml");
+    // (a folder of its own: the ch. 7 claims test runs in thesis-ch7 at the
+    // same time, and removes it when done)
+    let (_, a) = run_text(
+        &std::fs::read_to_string(scenario_path("thesis-ch7.toml")).unwrap(),
+        "thesis-ch7-once",
+    );
     let ta = std::fs::read(a.join("trajectory.csv")).unwrap();
     let (_, b) = run_text(
         &std::fs::read_to_string(scenario_path("thesis-ch7.toml")).unwrap(),

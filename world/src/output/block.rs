@@ -221,6 +221,11 @@ impl WriteGroup {
         Ok(true)
     }
 
+    /// Whether any file is due ([`BlockFile::due`]).
+    pub fn due(&self) -> bool {
+        self.files.iter().any(BlockFile::due)
+    }
+
     /// Whether any file has gathered bytes not written yet.
     pub fn pending(&self) -> bool {
         self.files.iter().any(|f| !f.inner.borrow().buf.is_empty())

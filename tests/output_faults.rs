@@ -121,6 +121,9 @@ fn a_second_world_with_force_against_a_live_run_touches_nothing() {
         }),
         "the run did not get going"
     );
+    // held still while the second worlds try (a stopped world is alive and
+    // holds its lock and its run name), whatever the speed of the machine
+    procs.kill("world", libc::SIGSTOP);
     let elsewhere = dir.path().join("elsewhere");
     for (name, folder, says) in [
         // the same run name into the same folder, with --force
@@ -140,6 +143,7 @@ fn a_second_world_with_force_against_a_live_run_touches_nothing() {
         procs.get("world").try_wait().unwrap().is_none(),
         "the run ended too soon"
     );
+    procs.kill("world", libc::SIGCONT);
     let stuck = procs.wait_all(Duration::from_secs(300));
     assert!(stuck.is_empty(), "still running: {stuck:?}");
     let st = procs.wait("world", Duration::from_secs(1)).unwrap();

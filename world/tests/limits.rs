@@ -176,6 +176,10 @@ fn a_second_world_is_refused_before_it_touches_a_live_runs_folder() {
         std::thread::sleep(Duration::from_millis(5));
     }
     assert!(going(), "the first run did not get going");
+    // held still while the second worlds try (a stopped world is alive and
+    // holds its lock), whatever the speed of the machine
+    // SAFETY: signals to a child we started and have not reaped.
+    unsafe { libc::kill(first.0.id() as libc::pid_t, libc::SIGSTOP) };
     let lock = std::fs::read_to_string(out.join(".lock")).unwrap();
     assert!(lock.starts_with(&format!("{}\n", first.0.id())), "{lock}");
     // with --force, without, bincode: refused at once, exit 2, naming the pid
@@ -205,6 +209,8 @@ fn a_second_world_is_refused_before_it_touches_a_live_runs_folder() {
         first.0.try_wait().unwrap().is_none(),
         "the first run ended too soon for the test"
     );
+    // SAFETY: as above.
+    unsafe { libc::kill(first.0.id() as libc::pid_t, libc::SIGCONT) };
     let st = wait(&mut first.0, Duration::from_secs(120)).expect("the first run ends");
     assert_eq!(st.code(), Some(0));
     // the first run's files are complete, parse, and end at the same step

@@ -24,10 +24,9 @@
 
 use crate::engine::World;
 use crate::observe::{StepMetrics, Summary};
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use flock::model::Torque;
 use serde::{Deserialize, Serialize};
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 mod block;
@@ -161,34 +160,6 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
         (Ok(x), Ok(y)) => x == y,
         _ => false,
     }
-}
-
-/// Checks that `dir` can take a run's output: it is created if missing; an
-/// existing non-empty folder is refused unless `force`.
-pub fn prepare_dir(dir: &Path, force: bool) -> Result<()> {
-    if dir.exists() {
-        if !dir.is_dir() {
-            bail!("output {} exists and is not a folder", dir.display());
-        }
-        let non_empty = std::fs::read_dir(dir)
-            .with_context(|| format!("cannot read output folder {}", dir.display()))?
-            .next()
-            .is_some();
-        if non_empty && !force {
-            bail!(
-                "output folder {} is not empty; choose another or pass --force to overwrite",
-                dir.display()
-            );
-        }
-    } else {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("cannot create output folder {}", dir.display()))?;
-    }
-    let probe = dir.join(".write-test");
-    File::create(&probe)
-        .and_then(|_| std::fs::remove_file(&probe))
-        .with_context(|| format!("output folder {} is not writable", dir.display()))?;
-    Ok(())
 }
 
 /// The writers of one run.

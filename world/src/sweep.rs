@@ -958,7 +958,16 @@ pub fn cli(args: SweepArgs) -> Result<i32> {
         eprintln!("error: --threads must be at least 1");
         return Ok(2);
     }
-    crate::output::prepare_dir(&args.out, args.force)?;
+    // the folder is the sweep's alone while it goes (as a run's is)
+    let mut lock = match crate::output::folder::claim(&args.out, args.force) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(2);
+        }
+    };
+    lock.stamp(Some("sweep"))
+        .with_context(|| format!("cannot write the lock of {}", args.out.display()))?;
     std::fs::copy(&args.scenario, args.out.join("scenario.toml"))
         .with_context(|| format!("cannot copy the scenario into {}", args.out.display()))?;
     let mut pool = rayon::ThreadPoolBuilder::new();

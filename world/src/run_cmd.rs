@@ -230,7 +230,7 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
         let cleaned = flock::ipc::cleanup::clean_dead_runs();
         if !cleaned.is_empty() && !a.quiet {
             eprintln!(
-                "world: removed what dead processes left ({} items; `world clean --all` lists them)",
+                "world: removed what dead processes of earlier runs left in shared memory ({} items)",
                 cleaned.len()
             );
         }

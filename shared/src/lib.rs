@@ -20,6 +20,7 @@ pub mod params;
 pub mod plausible;
 pub mod potential;
 pub mod random;
+pub mod safeguard;
 pub mod scenario;
 pub mod sigma;
 pub mod textfile;

@@ -420,8 +420,10 @@ impl Sweep {
     /// before anything runs.
     pub fn new(args: &SweepArgs) -> Result<Self> {
         let path = &args.scenario;
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read scenario file {}", path.display()))?;
+        let text =
+            flock::textfile::read_regular(path, flock::textfile::MAX_INPUT_BYTES).map_err(|e| {
+                crate::exit::BadInput(format!("cannot read scenario file {}: {e}", path.display()))
+            })?;
         let base: DocumentMut = text
             .parse()
             .map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -959,7 +961,16 @@ pub fn cli(args: SweepArgs) -> Result<i32> {
         eprintln!("error: --threads must be at least 1");
         return Ok(2);
     }
-    crate::output::prepare_dir(&args.out, args.force)?;
+    // the folder is the sweep's alone while it goes (as a run's is)
+    let mut lock = match crate::output::folder::claim(&args.out, args.force) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return Ok(2);
+        }
+    };
+    lock.stamp(Some("sweep"))
+        .with_context(|| format!("cannot write the lock of {}", args.out.display()))?;
     std::fs::copy(&args.scenario, args.out.join("scenario.toml"))
         .with_context(|| format!("cannot copy the scenario into {}", args.out.display()))?;
     let mut pool = rayon::ThreadPoolBuilder::new();

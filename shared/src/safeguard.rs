@@ -219,12 +219,15 @@ mod tests {
 
     #[test]
     fn zero_and_disabled_turn_the_parts_off() {
-        let mut c = SafeguardCfg::default();
-        c.max_acceleration = 0.0;
-        c.consensus_step_gain = 0.0;
-        c.beta = BetaAction::Potential;
-        c.max_speed = 0.0;
-        c.max_yaw_rate = 0.0;
+        let c = SafeguardCfg {
+            max_acceleration: 0.0,
+            consensus_step_gain: 0.0,
+            beta: BetaAction::Potential,
+            max_speed: 0.0,
+            max_yaw_rate: 0.0,
+            lookahead_margin: 0.0,
+            ..Default::default()
+        };
         let s = c.resolve(0.01, 5.0, 5.0).unwrap();
         assert_eq!(s.max_acceleration, f64::INFINITY);
         assert_eq!(s.max_degree, f64::INFINITY);

@@ -379,12 +379,11 @@ impl Observer {
         let t = w.t();
         let r = &mut self.summary.demand;
         let mut acted = false;
-        for i in 0..w.n() {
+        for (i, &tau) in torques.iter().enumerate() {
             if !w.active[i] {
                 continue;
             }
             let id = w.scenario.ids[i];
-            let tau = torques[i];
             Peak::fold(&mut r.peak_torque, tau[0].abs().max(tau[1].abs()), id, t);
             let d = w.demand[i];
             if d.fresh {

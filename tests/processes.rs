@@ -506,7 +506,7 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         let run = unique_run(policy);
         let dir = TempDir::new(policy);
         let out = dir.path().join("out");
-        let scen = with_duration("thesis-ch5.toml", 120.0, dir.path());
+        let scen = with_duration("thesis-ch5.toml", 300.0, dir.path());
         let mut procs = Procs::default();
         let mut w = world_cmd(&scen, "lockstep", &run, &out);
         w.args(["--lost", policy]);
@@ -520,6 +520,23 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         .map(|m| m.len() > 100_000)
         .unwrap_or(false)));
         procs.kill("agent-7", libc::SIGKILL);
+        if policy == "remove" {
+            // a restarted agent of a removed robot is refused with an event
+            let removed = || {
+                std::fs::read_to_string(out.join("events.csv"))
+                    .is_ok_and(|t| t.contains("robot_removed"))
+            };
+            assert!(wait_until(Duration::from_secs(60), removed));
+            procs.spawn("agent-7-again", &mut agent_cmd(&run, 7));
+            let refused = || {
+                std::fs::read_to_string(out.join("events.csv"))
+                    .is_ok_and(|t| t.contains("was removed from the world"))
+            };
+            assert!(
+                wait_until(Duration::from_secs(60), refused),
+                "no event for the restarted agent of a removed robot"
+            );
+        }
         let st = procs
             .wait("world", Duration::from_secs(300))
             .expect("the world does not hang");
@@ -568,7 +585,7 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         match policy {
             // zero torque from the loss on
             "coast" => {
-                assert_eq!(r7.len(), 12001);
+                assert_eq!(r7.len(), 30001);
                 let tail = &r7[r7.len() - 100..];
                 assert!(
                     tail.iter().all(|r| &r[7] == "0.0" && &r[8] == "0.0"),
@@ -578,7 +595,7 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
             }
             // robot 7 leaves the world and the log
             _ => {
-                assert!(r7.len() < 12001);
+                assert!(r7.len() < 30001);
                 assert_ne!(&last[1], "7");
                 assert_eq!(rows.iter().filter(|r| r[0] == last[0]).count(), 9);
             }

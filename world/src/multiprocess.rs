@@ -466,8 +466,11 @@ impl MultiProcess {
 
     /// Marks the agents (and the leader) whose process is gone. The cheap
     /// check looks at the pids they reported; the full one (at most every
-    /// [`FULL_CHECK_EVERY`]) lists the run's nodes, for processes that died
-    /// before saying who they are.
+    /// [`FULL_CHECK_EVERY`]) lists the run's nodes and removes what dead ones
+    /// left, for processes that died before saying who they are. It takes
+    /// milliseconds, inside the world's step, so it runs only when some
+    /// process the world waits for has not told its pid: a loss seen by its
+    /// pid must not cost the other agents their next deadline.
     fn check_liveness(&mut self, w: &World, want_full: bool) {
         let mut lost = Vec::new();
         for (a, ag) in self.agents.iter().enumerate() {
@@ -475,7 +478,12 @@ impl MultiProcess {
                 lost.push(a);
             }
         }
-        let full = want_full && self.last_full_check.elapsed() >= FULL_CHECK_EVERY;
+        let unknown = self
+            .agents
+            .iter()
+            .any(|ag| ag.alive && !ag.answered && ag.pid.is_none())
+            || (self.ports.leader.is_some() && self.leader_alive && self.leader_pid.is_none());
+        let full = want_full && unknown && self.last_full_check.elapsed() >= FULL_CHECK_EVERY;
         if full {
             self.last_full_check = Instant::now();
             let dead = cleanup_dead_nodes(&self.opts.run);
@@ -514,11 +522,27 @@ impl MultiProcess {
     /// robot back now.
     fn take_back(&mut self, w: &mut World) -> Result<()> {
         for a in 0..self.agents.len() {
-            if self.agents[a].alive || !w.active[self.agents[a].robot] {
+            if self.agents[a].alive {
                 continue;
             }
             let mut pid = None;
             self.ports.drain_torques(a, |m| pid = Some(m.pid))?;
+            if !w.active[self.agents[a].robot] {
+                // a restarted agent of a removed robot: nothing to control;
+                // say so once per process instead of ignoring it silently
+                if let Some(p) = pid.filter(|&p| pid_alive(p) && self.agents[a].pid != Some(p)) {
+                    self.agents[a].pid = Some(p);
+                    self.refused_claims += 1;
+                    let id = self.agents[a].id;
+                    self.event(
+                        w,
+                        "claim_refused",
+                        Some(id),
+                        format!("robot {id} was removed from the world (lost policy remove); pid {p} ignored"),
+                    );
+                }
+                continue;
+            }
             if let Some(p) = pid.filter(|&p| pid_alive(p)) {
                 let ag = &mut self.agents[a];
                 ag.alive = true;

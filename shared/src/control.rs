@@ -371,7 +371,10 @@ mod tests {
         };
         let c = command(&apf2_law(sg), &v);
         assert!(c.safeguarded);
-        assert_eq!(c.u_demanded, free.u_demanded, "the demand is reported unclamped");
+        assert_eq!(
+            c.u_demanded, free.u_demanded,
+            "the demand is reported unclamped"
+        );
         assert_eq!(acceleration(&apf2_law(sg), &v)[0], 3000.0);
         assert!(c.tau[0].abs() < free.tau[0].abs());
         // where the law demands little, the clamp changes nothing, to the bit
@@ -426,7 +429,10 @@ mod tests {
         assert!(at(0, &nb).u_demanded[0] > 0.0);
         let c = at(1, &nb);
         assert_eq!(c.u_demanded, [0.0, 0.0]);
-        assert!(c.safeguarded, "dropping an attraction is the safeguard acting");
+        assert!(
+            c.safeguarded,
+            "dropping an attraction is the safeguard acting"
+        );
         // close: the repulsion is kept whole
         let close = [Body {
             p: [0.5, 0.0],
@@ -434,5 +440,155 @@ mod tests {
         }];
         assert!(at(1, &close).u_demanded[0] < 0.0);
         assert_eq!(at(1, &close).u_demanded, at(0, &close).u_demanded);
+    }
+
+    /// Φ(p_i) = Σ_j φ(p_i − p_j) written out here from Definitions 4-6 (not
+    /// with the crate's potential code), for a finite difference.
+    fn phi_sum_independent(apf2: bool, p_i: [f64; 2], others: &[Body]) -> f64 {
+        let eps = 0.2f64;
+        let sigma = |x: f64| ((1.0 + eps * x * x).sqrt() - 1.0) / eps;
+        others
+            .iter()
+            .map(|b| {
+                let x = (p_i[0] - b.p[0]).hypot(p_i[1] - b.p[1]);
+                if apf2 {
+                    // φ(s) = 1/s² − ln(R_σ² − s²), s = ‖p_ij‖_σ, R_σ = ‖3‖_σ
+                    let (s, rs) = (sigma(x), sigma(3.0));
+                    1.0 / (s * s) - (rs * rs - s * s).ln()
+                } else {
+                    // Definition 5, Euclidean: r = 2L + r_t = 0.45, R = R_s = 3, c = R²/Q
+                    let (r, big_r) = (2.0 * 0.2 + 0.05, 3.0);
+                    let c = big_r * big_r / 20000.0;
+                    let (a, b) = (x * x - r * r, big_r * big_r - x * x);
+                    a / (b + c) + b / (a + c)
+                }
+            })
+            .sum()
+    }
+
+    /// −γ_φ ∇_{p_i}Φ projected on the heading t and the normal n, by
+    /// central differences of [`phi_sum_independent`].
+    fn fd_potential_term(apf2: bool, own: &Body, others: &[Body], gamma_phi: f64) -> [f64; 2] {
+        let h = 1e-6;
+        let f =
+            |dx: f64, dy: f64| phi_sum_independent(apf2, [own.p[0] + dx, own.p[1] + dy], others);
+        let g = [
+            (f(h, 0.0) - f(-h, 0.0)) / (2.0 * h),
+            (f(0.0, h) - f(0.0, -h)) / (2.0 * h),
+        ];
+        let (sin, cos) = own.theta.sin_cos();
+        [
+            -gamma_phi * (g[0] * cos + g[1] * sin),
+            -gamma_phi * (-g[0] * sin + g[1] * cos),
+        ]
+    }
+
+    #[test]
+    fn the_potential_term_is_minus_gamma_phi_times_the_gradient_of_phi() {
+        // neighbours off the APF-1 minimum (x₀ = √((R² + r²)/2) ≈ 2.145 m):
+        // one too close (1.5 m), one too far (2.55 m), one at 2.9 m; all with
+        // the robot's own v, ω, θ, so the consensus terms vanish and u is the
+        // potential term alone
+        let own = Body {
+            p: [0.4, -0.2],
+            theta: 0.7,
+            v: 0.3,
+            omega: 0.1,
+        };
+        let at = |dx: f64, dy: f64| Body {
+            p: [own.p[0] + dx, own.p[1] + dy],
+            ..own
+        };
+        let nb = [at(1.2, 0.9), at(-2.3, 1.1), at(0.5, -2.8566)];
+        for apf2 in [false, true] {
+            for gamma_phi in [1.0, 1.7, 0.25] {
+                let mut l = if apf2 {
+                    apf2_law(Safeguard::OFF)
+                } else {
+                    law()
+                };
+                l.gains.gamma_phi = gamma_phi;
+                let v = View {
+                    own,
+                    neighbours: &nb,
+                    leader_broadcast: None,
+                    repulsive: 0,
+                    links: nb.len(),
+                };
+                let u = acceleration(&l, &v);
+                let want = fd_potential_term(apf2, &own, &nb, gamma_phi);
+                for k in 0..2 {
+                    assert!(
+                        (u[k] - want[k]).abs() <= 1e-6 * want[k].abs().max(1.0),
+                        "APF-2 {apf2}, γ_φ {gamma_phi}: u {u:?}, finite difference {want:?}"
+                    );
+                }
+                assert!(want[0].abs() > 0.1 && want[1].abs() > 0.1, "{want:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_potential_pushes_a_too_close_neighbour_away_and_pulls_a_far_one() {
+        // the robot heads along +x; one neighbour straight ahead, at rest like it
+        let l = law();
+        let u_at = |d: f64| {
+            let nb = [Body {
+                p: [d, 0.0],
+                ..Default::default()
+            }];
+            let v = View {
+                own: Body::default(),
+                neighbours: &nb,
+                leader_broadcast: None,
+                repulsive: 0,
+                links: 1,
+            };
+            (
+                acceleration(&l, &v),
+                fd_potential_term(false, &Body::default(), &nb, 1.0),
+            )
+        };
+        let x0 = l.apf.apf1_minimum().unwrap();
+        assert!((x0 - ((9.0f64 + 0.45 * 0.45) / 2.0).sqrt()).abs() < 1e-12);
+        for d in [0.6, 1.0, 2.0] {
+            let (u, fd) = u_at(d);
+            assert!(u[0] < 0.0, "{d} m ahead is too close: back off, {u:?}");
+            assert!(
+                u[1].abs() < 1e-9,
+                "no turn for a neighbour straight ahead: {u:?}"
+            );
+            assert!(
+                (u[0] - fd[0]).abs() <= 1e-6 * fd[0].abs().max(1.0),
+                "{u:?} {fd:?}"
+            );
+        }
+        for d in [2.3, 2.8, 2.99] {
+            let (u, fd) = u_at(d);
+            assert!(u[0] > 0.0, "{d} m ahead is too far: close up, {u:?}");
+            assert!(
+                (u[0] - fd[0]).abs() <= 1e-6 * fd[0].abs().max(1.0),
+                "{u:?} {fd:?}"
+            );
+        }
+        // at the minimum itself the potential is flat
+        let (u, _) = u_at(x0);
+        assert!(u[0].abs() < 1e-9, "{u:?}");
+        // the term grows as the neighbour nears the barrier at R_s
+        assert!(u_at(2.99).0[0] > 10.0 * u_at(2.3).0[0]);
+        // a neighbour to the left (+y) that is too far turns the robot left
+        let nb = [Body {
+            p: [0.0, 2.8],
+            ..Default::default()
+        }];
+        let v = View {
+            own: Body::default(),
+            neighbours: &nb,
+            leader_broadcast: None,
+            repulsive: 0,
+            links: 1,
+        };
+        let u = acceleration(&l, &v);
+        assert!(u[1] > 0.0 && u[0].abs() < 1e-9, "{u:?}");
     }
 }

@@ -168,21 +168,70 @@ mod tests {
     }
 
     #[test]
-    fn laplacian_rank_equals_n_minus_components() {
-        // check the identity on the same graph with nalgebra
-        let n = 5;
-        let e = [(0, 1, 0.5), (1, 2, 1.2), (3, 4, 0.9)];
-        let mut l = nalgebra::DMatrix::<f64>::zeros(n, n);
-        for &(i, j, w) in &e {
-            l[(i, j)] -= w;
-            l[(j, i)] -= w;
-            l[(i, i)] += w;
-            l[(j, j)] += w;
+    fn relative_connectivity_of_hand_computed_graphs() {
+        // C = rank(L)/(N − 1) = (N − components)/(N − 1), components counted
+        // by hand for each drawing
+        let all = |n| vec![true; n];
+        let cases: &[(usize, &[(usize, usize)], usize)] = &[
+            // no edge: every robot alone
+            (4, &[], 4),
+            // a path 0-1-2-3
+            (4, &[(0, 1), (1, 2), (2, 3)], 1),
+            // a triangle 0-1-2 and an isolated 3
+            (4, &[(0, 1), (1, 2), (2, 0)], 2),
+            // two pairs and an isolated 4, with repeated and reversed edges
+            (5, &[(0, 1), (1, 0), (2, 3), (3, 2), (0, 1)], 3),
+            // a star around 5
+            (6, &[(5, 0), (5, 1), (5, 2), (5, 3), (5, 4)], 1),
+            // cycle 0-1-2-3-0 plus a self-loop on 4
+            (5, &[(0, 1), (1, 2), (2, 3), (3, 0), (4, 4)], 2),
+        ];
+        for &(n, e, comps) in cases {
+            let c = components(n, &all(n), e.iter().copied());
+            assert_eq!(c, comps, "{n} nodes, edges {e:?}");
         }
-        assert_eq!(l.rank(1e-9), 3);
-        // the literal adjacency reading gives another number on the same graph
-        let adj = adjacency_rank_connectivity(n, &e);
-        assert!((adj - 1.0).abs() < 1e-12, "rank(A) = 4 here: {adj}");
+        let c = |n: usize, e: &[(usize, usize)]| {
+            relative_connectivity(n, components(n, &all(n), e.iter().copied()))
+        };
+        assert_eq!(c(4, &[]), 0.0);
+        assert_eq!(c(4, &[(0, 1), (1, 2), (2, 3)]), 1.0);
+        assert!((c(4, &[(0, 1), (1, 2), (2, 0)]) - 2.0 / 3.0).abs() < 1e-15);
+        assert!((c(5, &[(0, 1), (2, 3)]) - 2.0 / 4.0).abs() < 1e-15);
+        // a single robot, or none, is connected by definition
+        assert_eq!(relative_connectivity(1, 1), 1.0);
+        assert_eq!(relative_connectivity(0, 0), 1.0);
+        // inactive robots (frozen agents) are neither nodes nor components:
+        // 0-1 and 3-4 with 2 inactive are two components among 4
+        let act = [true, true, false, true, true];
+        assert_eq!(components(5, &act, [(0, 1), (3, 4)].into_iter()), 2);
+        assert!((relative_connectivity(4, 2) - 2.0 / 3.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn adjacency_rank_connectivity_of_hand_computed_graphs() {
+        // the literal rank(A)/(N − 1), ranks of A worked out by hand:
+        // - path 0-1-2 (weights a, b): A = [[0,a,0],[a,0,b],[0,b,0]] has rows
+        //   1 and 3 parallel, so rank 2: C = 2/2 = 1
+        let c = adjacency_rank_connectivity(3, &[(0, 1, 0.5), (1, 2, 1.2)]);
+        assert!((c - 1.0).abs() < 1e-12, "{c}");
+        // - two disjoint edges 0-1, 2-3: A is block diagonal of two
+        //   [[0,w],[w,0]] blocks, each of rank 2: rank 4, C = 4/3 > 1
+        let c = adjacency_rank_connectivity(4, &[(0, 1, 0.3), (2, 3, 0.7)]);
+        assert!((c - 4.0 / 3.0).abs() < 1e-12, "{c}");
+        // (the Laplacian reading says 2 components: C = 2/3)
+        let comps = components(4, &[true; 4], [(0, 1), (2, 3)].into_iter());
+        assert!((relative_connectivity(4, comps) - 2.0 / 3.0).abs() < 1e-15);
+        // - triangle with equal weights: A = w(J − I), eigenvalues 2w, −w,
+        //   −w: rank 3, C = 3/2
+        let c = adjacency_rank_connectivity(3, &[(0, 1, 0.4), (1, 2, 0.4), (2, 0, 0.4)]);
+        assert!((c - 1.5).abs() < 1e-12, "{c}");
+        // - path 0-1-2 and 3-4 (the earlier drawing): rank 2 + 2 = 4, C = 1
+        let e = [(0, 1, 0.5), (1, 2, 1.2), (3, 4, 0.9)];
+        let c = adjacency_rank_connectivity(5, &e);
+        assert!((c - 1.0).abs() < 1e-12, "{c}");
+        // - no edge: A = 0, rank 0
+        assert_eq!(adjacency_rank_connectivity(3, &[]), 0.0);
+        assert_eq!(adjacency_rank_connectivity(1, &[]), 1.0);
     }
 
     #[test]

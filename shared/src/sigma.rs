@@ -23,10 +23,18 @@ mod tests {
 
     #[test]
     fn known_values() {
-        // SPEC §3: ‖0.57 m‖_σ ≈ 0.157, ‖R_s = 3‖_σ ≈ 3.367.
-        assert!((sigma_of_distance(0.57, 0.2) - 0.157).abs() < 5e-3);
-        assert!((sigma_of_distance(3.0, 0.2) - 3.367).abs() < 5e-4);
+        // (√(1 + εx²) − 1)/ε at ε = 0.2, computed independently to 40 digits
+        // (Python's decimal module): x = 0.57 gives 0.1598934097517944755…,
+        // x = R_s = 3 gives 3.3666002653407554797… (SPEC §3 rounds them to
+        // 0.157 and 3.367; the first of those is off in the third digit).
+        assert!((sigma_of_distance(0.57, 0.2) - 0.159_893_409_751_794_5).abs() < 1e-15);
+        assert!((sigma_of_distance(3.0, 0.2) - 3.366_600_265_340_755_5).abs() < 1e-14);
+        assert!((sigma_norm([0.3, 0.4], 0.2) - sigma_of_distance(0.5, 0.2)).abs() < 1e-16);
         assert_eq!(sigma_norm([0.0, 0.0], 0.2), 0.0);
+        // small x: ‖x‖_σ = x²/2 − εx⁴/8 + …, large x: ‖x‖_σ → x/√ε
+        assert!((sigma_of_distance(0.01, 0.2) - (0.5e-4 - 0.2e-8 / 8.0)).abs() < 1e-14);
+        let big = 1e6;
+        assert!((sigma_of_distance(big, 0.2) / (big / 0.2f64.sqrt()) - 1.0).abs() < 1e-5);
     }
 
     #[test]

@@ -98,15 +98,43 @@ fn divergence_is_reported_with_time_and_robot_and_a_nonzero_exit() {
         .unwrap();
     assert_eq!(o.status.code(), Some(3));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("diverged at t = 0.05 s (robot "), "{err}");
-    // the log is kept and parses
-    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
-    let n = rd.records().collect::<Result<Vec<_>, _>>().unwrap().len();
-    assert_eq!(n, 10 * 5);
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["completed"], false);
-    assert!(s["diverged"]["robot"].as_u64().is_some());
+    let d = &s["diverged"];
+    let (t, step, robot) = (
+        d["t"].as_f64().unwrap(),
+        d["step"].as_u64().unwrap(),
+        d["robot"].as_u64().unwrap(),
+    );
+    // the message names the time and robot the summary holds, t = k h
+    assert!(
+        err.contains(&format!("diverged at t = {t} s (robot {robot})")),
+        "{err}\n{s}"
+    );
+    assert!((t - step as f64 * 0.01).abs() < 1e-9, "{s}");
+    assert!((1..=10).contains(&robot));
+    // the literal reading blows up within the first 0.1 s (docs/study.md),
+    // through the scenario's speed guard of 100 m/s or a non-finite value
+    assert!(step >= 1 && t < 0.1, "{s}");
+    match d["bound"].as_f64() {
+        Some(b) => {
+            assert_eq!(b, 100.0, "{s}");
+            assert!(d["value"].as_f64().unwrap().abs() > b, "{s}");
+        }
+        None => assert!(err.contains("is not finite"), "{err}"),
+    }
+    // the log is kept and parses: the steps before the divergent one, for
+    // all 10 robots, every speed still within the bound
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let hdr = rd.headers().unwrap().clone();
+    let vcol = hdr.iter().position(|h| h == "v").unwrap();
+    let rows = rd.records().collect::<Result<Vec<_>, _>>().unwrap();
+    assert_eq!(rows.len() as u64, 10 * step);
+    for r in &rows {
+        let v: f64 = r[vcol].parse().unwrap();
+        assert!(v.is_finite() && v.abs() <= 100.0, "{r:?}");
+    }
     std::fs::remove_dir_all(dir).ok();
 }
 
@@ -196,9 +224,53 @@ fn generated_lattice_scenario_runs() {
     let sc = flock::Scenario::load(&file).unwrap();
     assert_eq!(sc.n(), 50);
     assert_eq!(sc.obstacles.len(), 2);
-    // the same seed gives the same start, another seed another one
-    let sc2 = flock::Scenario::load(&file).unwrap();
-    assert_eq!(sc.initial, sc2.initial);
+    // the same seed gives the same file, another seed other headings
+    let generate = |seed: &str, name: &str| {
+        let f = dir.join(name);
+        let o = world()
+            .args([
+                "generate",
+                "--n",
+                "50",
+                "--seed",
+                seed,
+                "--algorithm",
+                "obstacle",
+                "--obstacles",
+                "2",
+                "--duration",
+                "1",
+                "--out",
+            ])
+            .arg(&f)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        f
+    };
+    let again = generate("3", "lat-again.toml");
+    assert_eq!(
+        std::fs::read(&file).unwrap(),
+        std::fs::read(&again).unwrap(),
+        "seed 3 twice: two different files"
+    );
+    let sc_again = flock::Scenario::load(&again).unwrap();
+    assert_eq!(sc.initial, sc_again.initial);
+    let other = flock::Scenario::load(&generate("4", "lat-seed4.toml")).unwrap();
+    assert_eq!(other.n(), 50);
+    let differ = sc
+        .initial
+        .iter()
+        .zip(&other.initial)
+        .filter(|(a, b)| a.theta != b.theta)
+        .count();
+    assert!(
+        differ >= 45,
+        "seeds 3 and 4 give the same heading for {} of 50 robots",
+        50 - differ
+    );
+    // headings are drawn, not all alike
+    assert!(sc.initial.iter().any(|r| r.theta != sc.initial[0].theta));
     let out = dir.join("out");
     let o = world()
         .args(["run", "--in-process", "-q", "--log-every", "10"])

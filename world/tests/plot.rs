@@ -171,7 +171,22 @@ fn figures_of_the_chapter_7_run() {
     ] {
         assert!(consensus.contains(label), "consensus.svg lacks `{label}`");
     }
-    assert!(consensus.contains("flock consensus 14.45 s"), "{consensus}");
+    // the markers stand at the run's own consensus times (summary.json),
+    // reached before the end of the 20 s run
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.0.join("summary.json")).unwrap())
+            .unwrap();
+    for (key, label) in [
+        ("consensus_time", "flock consensus"),
+        ("leader_consensus_time", "leader consensus"),
+    ] {
+        let t = summary[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no {key} in {summary}"));
+        assert!(t > 0.0 && t < 20.0, "{key} {t} s: not before the end");
+        let want = format!("{label} {t:.2} s");
+        assert!(consensus.contains(&want), "no `{want}` in {consensus}");
+    }
     let snaps = svg_texts(&figs.join("snapshots.svg"));
     for label in [
         "x [m]",
@@ -451,35 +466,65 @@ fn plot_the_folder_named_by_the_environment() {
     );
 }
 
-/// The arguments `world plot <dir> [--scenario FILE] [--times 0,1,5,end]`
-/// as the command line declares them.
+/// `world plot <dir> [--scenario FILE] [--times 0,1,5,end]` as the real
+/// `world` command parses it: its snapshot times reach the figure, an
+/// explicit scenario is used, and a bad time is refused naming it.
 #[test]
 fn the_command_line_of_world_plot_parses() {
-    use clap::Parser;
-    #[derive(Parser)]
-    struct Plot {
-        dir: PathBuf,
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        #[arg(long, value_delimiter = ',', default_value = "0,1,5,end")]
-        times: Vec<SnapshotTime>,
-    }
-    let p = Plot::try_parse_from(["plot", "out/ch7", "--times", "0,2.5,end"]).unwrap();
-    assert_eq!(p.dir, PathBuf::from("out/ch7"));
-    assert!(p.scenario.is_none());
-    assert_eq!(
-        p.times,
-        vec![
-            SnapshotTime::At(0.0),
-            SnapshotTime::At(2.5),
-            SnapshotTime::End
-        ]
-    );
-    let p = Plot::try_parse_from(["plot", "d", "--scenario", "s.toml"]).unwrap();
-    assert_eq!(p.times, world::plot::default_times());
-    assert_eq!(p.scenario, Some(PathBuf::from("s.toml")));
-    let e = Plot::try_parse_from(["plot", "d", "--times", "0,soon"])
-        .err()
+    let dir = run_ch7("cli", Some(1.0), TrajectoryFormat::Csv, false);
+    let world = || std::process::Command::new(env!("CARGO_BIN_EXE_world"));
+    let o = world()
+        .arg("plot")
+        .arg(&dir.0)
+        .args(["--scenario"])
+        .arg(scenario_path("thesis-ch7.toml"))
+        .args(["--times", "0,0.25,end"])
+        .output()
         .unwrap();
-    assert!(e.to_string().contains("soon"), "{e}");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let snaps = svg_texts(&dir.0.join("figures/snapshots.svg"));
+    for label in ["t = 0.00 s", "t = 0.25 s", "t = 1.00 s (end)"] {
+        assert!(
+            snaps.contains(label),
+            "snapshots.svg lacks `{label}`: {snaps}"
+        );
+    }
+    assert!(!snaps.contains("t = 5.00 s"), "the default times were used");
+    // the scenario given is the one drawn (the folder has no scenario.toml)
+    assert!(snaps.contains("sensing disc R_s = 3 m"), "{snaps}");
+    // --scenario is the file read: a missing one is refused, named
+    let o = world()
+        .arg("plot")
+        .arg(&dir.0)
+        .args(["--scenario", "/nonexistent/flock-plot-cli.toml"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("flock-plot-cli.toml"), "{err}");
+    // the default times, without a scenario
+    let o = world().arg("plot").arg(&dir.0).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let snaps = svg_texts(&dir.0.join("figures/snapshots.svg"));
+    assert!(
+        snaps.contains("t = 0.00 s") && snaps.contains("(end)"),
+        "{snaps}"
+    );
+    assert!(
+        !snaps.contains("sensing disc R_s"),
+        "no scenario, no disc: {snaps}"
+    );
+    assert_eq!(world::plot::default_times().len(), 4);
+    // a bad time: refused by the parser, naming it, nothing drawn
+    std::fs::remove_dir_all(dir.0.join("figures")).unwrap();
+    let o = world()
+        .arg("plot")
+        .arg(&dir.0)
+        .args(["--times", "0,soon"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("soon"), "{err}");
+    assert!(!dir.0.join("figures").exists());
 }

@@ -12,8 +12,12 @@ fn scenario_path(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// A folder of its own for every call, whatever the tag: tests that run
+/// the same scenario at the same time never share (or remove) one.
 fn tmp_dir(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("flock-test-{}-{tag}", std::process::id()));
+    static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let d = std::env::temp_dir().join(format!("flock-test-{}-{tag}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -171,18 +175,19 @@ fn literal_ch5_stays_finite_but_loses_edges_and_consensus() {
 
 #[test]
 fn runs_are_deterministic() {
-    // (a folder of its own: the ch. 7 claims test runs in thesis-ch7 at the
-    // same time, and removes it when done)
+    // (each run has a folder of its own: tmp_dir numbers them, so the
+    // ch. 7 claims test, running thesis-ch7 at the same time, never shares one)
     let (_, a) = run_text(
         &std::fs::read_to_string(scenario_path("thesis-ch7.toml")).unwrap(),
-        "thesis-ch7-once",
+        "thesis-ch7",
     );
     let ta = std::fs::read(a.join("trajectory.csv")).unwrap();
     let (_, b) = run_text(
         &std::fs::read_to_string(scenario_path("thesis-ch7.toml")).unwrap(),
-        "thesis-ch7-again",
+        "thesis-ch7",
     );
     let tb = std::fs::read(b.join("trajectory.csv")).unwrap();
+    assert_ne!(a, b, "two runs, two folders");
     assert_eq!(ta.len(), tb.len());
     assert!(ta == tb, "two runs differ");
     for f in ["metrics.csv", "leader.csv"] {

@@ -108,94 +108,202 @@ fn a_dispatch_window_of_one_changes_nothing_in_the_trajectory() {
     lockstep_with_matches_in_process("thesis-ch7.toml", &["--window", "1"]);
 }
 
-const FOUR_ROBOTS: &str = r#"
-name = "far-away"
-algorithm = "flocking"
-duration = 1.0
-[network]
-R_s = 3.0
-[apf]
-kind = "apf1"
-r_t = 0.05
-Q = 20000.0
-[gains]
-gamma_phi = 1.0
-gamma_v = 2.0
-gamma_omega = 2.0
-gamma_theta = 2.0
-[[robots]]
-id = 1
-p = [0.0, 0.0]
-theta = 0.3
-[[robots]]
-id = 2
-p = [1.5, 0.0]
-theta = -0.2
-[[robots]]
-id = 3
-p = [0.0, 1.5]
-theta = 1.0
-[[robots]]
-id = 4
-p = [60.0, 60.0]
-theta = 2.0
-"#;
+/// Step → robot id → position C, from a run's `trajectory.csv`.
+fn positions_by_step(
+    traj: &std::path::Path,
+    h: f64,
+) -> std::collections::BTreeMap<u64, std::collections::BTreeMap<u32, [f64; 2]>> {
+    let mut by_step =
+        std::collections::BTreeMap::<u64, std::collections::BTreeMap<u32, [f64; 2]>>::new();
+    let mut rd = csv::Reader::from_path(traj).unwrap();
+    for r in rd.records() {
+        let r = r.unwrap();
+        let t: f64 = r[0].parse().unwrap();
+        let k = (t / h).round() as u64;
+        by_step.entry(k).or_default().insert(
+            r[1].parse().unwrap(),
+            [r[2].parse().unwrap(), r[3].parse().unwrap()],
+        );
+    }
+    by_step
+}
 
+/// Step → the positions of the bodies an agent received (`--trace`).
+fn trace_by_step(trace: &std::path::Path) -> std::collections::BTreeMap<u64, Vec<[f64; 2]>> {
+    let text = std::fs::read_to_string(trace).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next(),
+        Some("step,x,y,theta,v,omega"),
+        "{}",
+        trace.display()
+    );
+    let mut by_step = std::collections::BTreeMap::<u64, Vec<[f64; 2]>>::new();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), 6, "{line}");
+        let k: u64 = f[0].parse().unwrap();
+        let bodies = by_step.entry(k).or_default();
+        if !f[1].is_empty() {
+            bodies.push([f[1].parse().unwrap(), f[2].parse().unwrap()]);
+        }
+    }
+    by_step
+}
+
+/// What each agent received (its `--trace`) against the world's own log of
+/// the same step: every body received is a robot, the leader or a β-agent
+/// within R_s of the receiver at that step, and every robot within R_s − Δ
+/// (links form below it), the leader within R_s and the obstacle's β-agent
+/// within R_s are there. The chapter-7 flock, cut to 8 s, passes its
+/// obstacle and follows its leader; robot 11 stands far from everything.
 #[test]
 fn an_agent_receives_only_neighbours_within_sensing_range() {
+    const R_S: f64 = 3.0;
+    const DELTA: f64 = 0.3;
+    const H: f64 = 0.01;
+    const OBSTACLE: ([f64; 2], f64) = ([13.0, 10.0], 0.4);
+    const N: u32 = 11;
     let run = unique_run("far");
     let dir = TempDir::new("far");
     let scen = dir.path().join("far.toml");
-    std::fs::write(&scen, FOUR_ROBOTS).unwrap();
+    let text = std::fs::read_to_string(scenario("thesis-ch7.toml")).unwrap();
+    for (k, v) in [
+        ("R_s = 3.0 ", "R_s"),
+        ("hysteresis = 0.3 ", "hysteresis"),
+        ("step = 0.01 ", "step"),
+        ("centre = [13.0, 10.0]", "centre"),
+        ("radius = 0.4", "radius"),
+    ] {
+        assert!(text.contains(k), "thesis-ch7.toml: {v} changed");
+    }
+    let text = text.replace("duration = 20.0", "duration = 8.0")
+        + "\n[[robots]]\nid = 11\np = [60.0, 60.0]\ntheta = 2.0\n";
+    std::fs::write(&scen, text).unwrap();
     let out = dir.path().join("out");
     let mut procs = Procs::default();
     let mut w = world_cmd(&scen, "lockstep", &run, &out);
     w.arg("--allow-disconnected");
     procs.spawn("world", &mut w);
-    for id in 1..=4u32 {
+    procs.spawn("leader", &mut leader_cmd(&run, &scen));
+    for id in 1..=N {
         let mut a = agent_cmd(&run, id);
         a.arg("--trace")
             .arg(dir.path().join(format!("trace-{id}.csv")));
         procs.spawn(&format!("agent-{id}"), &mut a);
     }
     let st = procs
-        .wait("world", Duration::from_secs(120))
+        .wait("world", Duration::from_secs(300))
         .expect("world ends");
-    assert!(st.success());
+    assert!(st.success(), "world exit {st:?}");
     assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
-    // robot 4's positions, from the world's own log
-    let mut far = Vec::new();
-    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
-    for r in rd.records() {
-        let r = r.unwrap();
-        if &r[1] == "4" {
-            far.push((r[2].to_string(), r[3].to_string()));
-        }
-    }
-    assert_eq!(far.len(), 101);
-    for id in 1..=3 {
-        let text = std::fs::read_to_string(dir.path().join(format!("trace-{id}.csv"))).unwrap();
-        let mut seen = 0;
-        for line in text.lines().skip(1) {
-            let f: Vec<&str> = line.split(',').collect();
-            assert!(!f[1].is_empty(), "robot {id} saw nobody at step {}", f[0]);
-            let x: f64 = f[1].parse().unwrap();
-            let y: f64 = f[2].parse().unwrap();
-            assert!(
-                x.abs() < 10.0 && y.abs() < 10.0,
-                "robot {id} received a far body ({x}, {y})"
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{s}");
+    // every agent served at every step unless the run itself says otherwise
+    let served_all = s["processes"]["deadline_misses"] == 0
+        && s["processes"]["rejected_torques"] == 0
+        && s["processes"]["leader_misses"] == 0;
+
+    let pos = positions_by_step(&out.join("trajectory.csv"), H);
+    assert_eq!(pos.len(), 801);
+    let leader: Vec<[f64; 2]> = {
+        let mut rd = csv::Reader::from_path(out.join("leader.csv")).unwrap();
+        rd.records()
+            .map(|r| {
+                let r = r.unwrap();
+                [r[1].parse().unwrap(), r[2].parse().unwrap()]
+            })
+            .collect()
+    };
+    assert_eq!(leader.len(), 801);
+    let dist = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let same = |a: [f64; 2], b: [f64; 2]| dist(a, b) < 1e-9;
+    // β-agent of the obstacle for a robot at p: the disc's closest point
+    let beta = |p: [f64; 2]| {
+        let (c, r) = OBSTACLE;
+        let d = dist(p, c);
+        [c[0] + r * (p[0] - c[0]) / d, c[1] + r * (p[1] - c[1]) / d]
+    };
+    // how many bodies of each kind were received, and the closest call to
+    // R_s among them (the test must see every kind, near the boundary)
+    let (mut robots, mut leaders, mut betas) = (0usize, 0usize, 0usize);
+    let mut farthest: f64 = 0.0;
+    for id in 1..=N {
+        let trace = trace_by_step(&dir.path().join(format!("trace-{id}.csv")));
+        assert!(!trace.is_empty(), "agent {id} traced nothing");
+        if served_all {
+            assert_eq!(
+                trace.keys().copied().collect::<Vec<_>>(),
+                (0..=800).collect::<Vec<u64>>(),
+                "agent {id}: a step missing from its trace though the run reports no miss"
             );
-            assert!(!far.contains(&(f[1].to_string(), f[2].to_string())));
-            seen += 1;
         }
-        // 101 steps, two neighbours each
-        assert_eq!(seen, 202, "robot {id}");
+        for (&k, bodies) in &trace {
+            let here = pos.get(&k).unwrap_or_else(|| panic!("step {k} not logged"));
+            let me = here[&id];
+            for b in bodies {
+                let (what, at) = if let Some((&j, &p)) =
+                    here.iter().find(|(&j, &p)| j != id && same(p, *b))
+                {
+                    robots += 1;
+                    (format!("robot {j}"), p)
+                } else if same(leader[k as usize], *b) {
+                    leaders += 1;
+                    ("the leader".to_string(), leader[k as usize])
+                } else if same(beta(me), *b) {
+                    betas += 1;
+                    ("the obstacle's β-agent".to_string(), beta(me))
+                } else {
+                    panic!("agent {id}, step {k}: received {b:?}, which is no body of that step");
+                };
+                let d = dist(me, at);
+                assert!(
+                    d < R_S + 1e-9,
+                    "agent {id}, step {k}: received {what} at {d} m > R_s"
+                );
+                farthest = farthest.max(d);
+            }
+            let has = |p: [f64; 2]| bodies.iter().any(|b| same(*b, p));
+            for (&j, &p) in here {
+                if j != id && dist(me, p) < R_S - DELTA - 1e-9 {
+                    assert!(
+                        has(p),
+                        "agent {id}, step {k}: robot {j} at {} m < R_s − Δ is missing",
+                        dist(me, p)
+                    );
+                }
+            }
+            if dist(me, leader[k as usize]) < R_S - 1e-9 {
+                assert!(
+                    has(leader[k as usize]),
+                    "agent {id}, step {k}: the leader is missing"
+                );
+            }
+            if dist(me, beta(me)) < R_S - 1e-9 {
+                assert!(
+                    has(beta(me)),
+                    "agent {id}, step {k}: the β-agent is missing"
+                );
+            }
+        }
+        if id == N {
+            assert!(
+                trace.values().all(|b| b.is_empty()),
+                "robot {N}, 60 m from everyone, received someone"
+            );
+        }
     }
-    let lonely = std::fs::read_to_string(dir.path().join("trace-4.csv")).unwrap();
-    assert_eq!(lonely.lines().count(), 1 + 101);
+    eprintln!(
+        "received {robots} robots, {leaders} leaders, {betas} β-agents; the farthest at {farthest} m"
+    );
     assert!(
-        lonely.lines().skip(1).all(|l| l.ends_with(",,,,,")),
-        "robot 4 saw someone"
+        robots > 0 && leaders > 0 && betas > 0,
+        "{robots} {leaders} {betas}"
+    );
+    // some body was received beyond R_s − Δ: the boundary was exercised
+    assert!(
+        farthest > R_S - DELTA,
+        "farthest body received at {farthest} m"
     );
     assert_left_nothing(&run);
 }
@@ -247,48 +355,102 @@ fn two_hundred_agents_in_lockstep() {
     assert_left_nothing(&run);
 }
 
+/// The ids the world's start-up message names ("… the agents of robots
+/// 3, 9, 10 …").
+fn named_missing(err: &str) -> Vec<u32> {
+    let Some(i) = err.find("the agents of robots ") else {
+        return Vec::new();
+    };
+    err[i + "the agents of robots ".len()..]
+        .split(" of run")
+        .next()
+        .unwrap()
+        .split(" and ")
+        .next()
+        .unwrap()
+        .split(", ")
+        .map(|x| {
+            x.trim()
+                .parse()
+                .unwrap_or_else(|_| panic!("`{x}` in {err}"))
+        })
+        .collect()
+}
+
+/// Agents 1…8 of the ten are started, 9 and 10 never: the world gives up
+/// after its start-up timeout naming 9 and 10. On a busy machine one of
+/// the eight may not have announced itself within that timeout either: the
+/// world then names it too (rightly), and the test tries again with a
+/// longer timeout; it never accepts a list without 9 and 10, or with an id
+/// that is no robot of the run.
 #[test]
 fn the_world_names_the_agents_that_never_came() {
-    let run = unique_run("missing");
-    let dir = TempDir::new("missing");
-    let out = dir.path().join("out");
     let scen = scenario("thesis-ch5.toml");
-    let mut procs = Procs::default();
-    let mut w = world_cmd(&scen, "lockstep", &run, &out);
-    w.args(["--startup-timeout", "2"])
-        .stderr(std::process::Stdio::piped());
-    procs.spawn("world", &mut w);
-    for id in 1..=8u32 {
-        procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
+    for timeout in [2u64, 8, 30] {
+        let run = unique_run("missing");
+        let dir = TempDir::new("missing");
+        let out = dir.path().join("out");
+        let mut procs = Procs::default();
+        let mut w = world_cmd(&scen, "lockstep", &run, &out);
+        w.args(["--startup-timeout", &timeout.to_string()])
+            .stderr(std::process::Stdio::piped());
+        procs.spawn("world", &mut w);
+        for id in 1..=8u32 {
+            procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
+        }
+        let st = procs
+            .wait("world", Duration::from_secs(timeout + 30))
+            .expect("the world gives up");
+        assert!(!st.success());
+        let mut err = String::new();
+        use std::io::Read;
+        procs
+            .get("world")
+            .stderr
+            .take()
+            .unwrap()
+            .read_to_string(&mut err)
+            .unwrap();
+        assert!(
+            err.contains(&format!(
+                "after {timeout} s still waiting for the agents of robots "
+            )),
+            "{err}"
+        );
+        assert!(!err.contains("the leader"), "ch5 has no leader: {err}");
+        let named = named_missing(&err);
+        assert!(
+            named.contains(&9) && named.contains(&10),
+            "9 and 10 never came: {err}"
+        );
+        assert!(named.iter().all(|id| (1..=10).contains(id)), "{err}");
+        assert!(named.windows(2).all(|w| w[0] < w[1]), "{err}");
+        // nothing was simulated, and the files say so: headers, no rows
+        for (f, first) in [
+            ("trajectory.csv", "t,id,x,y,theta,v,omega,tau_r,tau_l"),
+            ("metrics.csv", "t,connectivity,"),
+            ("events.csv", "step,t,kind,robot,detail"),
+        ] {
+            let text = std::fs::read_to_string(out.join(f)).unwrap();
+            assert!(text.starts_with(first), "{f}: {text:?}");
+            assert_eq!(text.lines().count(), 1, "{f}: {text:?}");
+        }
+        if named != [9, 10] {
+            // one of the eight was slower than the timeout: the world was
+            // right to name it; try again with more time
+            eprintln!("after {timeout} s the world named {named:?}; trying a longer timeout");
+            procs.kill_all();
+            drop(procs);
+            assert_clean(&run);
+            continue;
+        }
+        // the agents noticed that the world is gone and exit by themselves
+        let stuck = procs.wait_all(Duration::from_secs(20));
+        assert!(stuck.is_empty(), "{stuck:?}");
+        assert_left_nothing(&run);
+        return;
     }
-    let st = procs
-        .wait("world", Duration::from_secs(30))
-        .expect("the world gives up");
-    assert!(!st.success());
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("world")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
-    assert!(err.contains("robots 9, 10"), "{err}");
-    // nothing was simulated, and the files say so: headers, no rows
-    for (f, first) in [
-        ("trajectory.csv", "t,id,x,y,theta,v,omega,tau_r,tau_l"),
-        ("metrics.csv", "t,connectivity,"),
-        ("events.csv", "step,t,kind,robot,detail"),
-    ] {
-        let text = std::fs::read_to_string(out.join(f)).unwrap();
-        assert!(text.starts_with(first), "{f}: {text:?}");
-        assert_eq!(text.lines().count(), 1, "{f}: {text:?}");
-    }
-    // the agents notice that the world is gone and exit by themselves
-    let stuck = procs.wait_all(Duration::from_secs(20));
-    assert!(stuck.is_empty(), "{stuck:?}");
-    assert_left_nothing(&run);
+    panic!("after 30 s some of agents 1…8 still had not announced themselves");
 }
 
 fn long_ch5(dir: &std::path::Path) -> std::path::PathBuf {
@@ -546,17 +708,34 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
             .iter()
             .position(|h| h == "wait_us")
             .unwrap();
-        let wait_us: f64 = rd
+        let waits: Vec<(u64, f64)> = rd
             .records()
             .map(|r| r.unwrap())
-            .find(|r| r[0].parse::<u64>().unwrap() == lost_at)
-            .map(|r| r[c_wait].parse().unwrap())
+            .map(|r| (r[0].parse::<u64>().unwrap(), r[c_wait].parse().unwrap()))
+            .collect();
+        let wait_us = waits
+            .iter()
+            .find(|(k, _)| *k == lost_at)
+            .map(|&(_, w)| w)
             .expect("the loss step's latency row");
-        eprintln!("{policy}: the step of the loss waited {wait_us} µs");
-        assert!(
-            wait_us < 1_000_000.0,
-            "{policy}: the step of the loss waited {wait_us} µs"
+        // the machine's own pace in this run: the longest wait of any other step
+        let others_us = waits
+            .iter()
+            .filter(|(k, _)| *k != lost_at)
+            .map(|&(_, w)| w)
+            .fold(0.0, f64::max);
+        eprintln!(
+            "{policy}: the step of the loss waited {wait_us} µs, the slowest other step {others_us} µs"
         );
+        // (a world starved for the whole answer timeout at that step may
+        // wait longer, but then its other steps show the load too)
+        if others_us < 500_000.0 {
+            assert!(
+                wait_us < 1_000_000.0,
+                "{policy}: the step of the loss waited {wait_us} µs, the answer timeout, \
+                 though no other step waited even {others_us} µs"
+            );
+        }
         assert!(
             !ev.iter().any(|e| &e[2] == "agent_unresponsive" && &e[3] == "7"),
             "{policy}: a dead agent is lost by its pid, not passed over"

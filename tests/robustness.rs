@@ -444,11 +444,25 @@ fn a_multi_process_run_that_diverges_stops_cleanly_and_keeps_its_output() {
         .unwrap()
         .read_to_string(&mut err)
         .unwrap();
+    // the in-process engine on the same scenario is the reference: the
+    // lockstep run diverges at its step, for its robot
+    let ip = dir.path().join("in-process");
+    std::fs::create_dir_all(&ip).unwrap();
+    let reference = in_process(&scen, &ip);
+    let want = reference
+        .diverged
+        .clone()
+        .expect("the in-process run diverges too");
+    assert_eq!(want.bound, Some(6.9));
+    assert!(want.value > 6.9, "{want:?}");
+    assert!(want.step >= 1 && want.t < 20.0, "{want:?}");
     assert!(
-        err.contains("diverged at t = 0.04 s (robot ")
-            && err.contains("speed |v| [m/s] = ")
+        err.contains(&format!(
+            "diverged at t = {} s (robot {}): ",
+            want.t, want.robot
+        )) && err.contains("speed |v| [m/s] = ")
             && err.contains("exceeds the bound 6.9"),
-        "{err}"
+        "{err}\nin-process: {want:?}"
     );
     // the agents are told to stop
     let stuck = procs.wait_all(Duration::from_secs(20));
@@ -460,10 +474,18 @@ fn a_multi_process_run_that_diverges_stops_cleanly_and_keeps_its_output() {
     }
     let s = summary(&out);
     assert_eq!(s["completed"], false);
-    assert_eq!(s["diverged"]["step"], 4);
+    assert_eq!(s["diverged"]["step"], want.step);
+    assert_eq!(s["diverged"]["robot"], want.robot);
     every_csv_parses(&out);
     let ids: Vec<u32> = (1..=10).collect();
-    assert_eq!(whole_steps(&out, &ids), 3);
-    assert_eq!(consecutive_steps(&out.join("metrics.csv")), 3);
+    // every step before the divergent one is logged whole, within the bound
+    assert_eq!(whole_steps(&out, &ids), want.step - 1);
+    assert_eq!(consecutive_steps(&out.join("metrics.csv")), want.step - 1);
+    let (h, rows) = csv_rows(&out.join("trajectory.csv"));
+    let vcol = h.iter().position(|c| c == "v").unwrap();
+    for r in &rows {
+        let v: f64 = r[vcol].parse().unwrap();
+        assert!(v.abs() <= 6.9, "logged beyond the bound: {r:?}");
+    }
     assert_left_nothing(&run);
 }

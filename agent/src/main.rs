@@ -36,12 +36,7 @@ struct Cli {
 }
 
 fn parse_misbehave(s: &str) -> Result<agent::Misbehave, String> {
-    match s {
-        "nan" => Ok(agent::Misbehave::Nan),
-        "wrong-step" => Ok(agent::Misbehave::WrongStep),
-        "slow" => Ok(agent::Misbehave::Slow),
-        _ => Err(format!("`{s}`: nan, wrong-step or slow")),
-    }
+    s.parse()
 }
 
 fn main() {

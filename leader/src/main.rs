@@ -39,21 +39,14 @@ fn main() {
 }
 
 fn real_main(cli: &Cli) -> Result<i32, (i32, String)> {
-    let sc = flock::Scenario::load(&cli.scenario).map_err(|e| (2, e.to_string()))?;
-    let Some(profile) = sc.leader else {
-        return Err((2, format!("{} has no [leader]", cli.scenario.display())));
-    };
-    let run = match &cli.run {
-        Some(r) => flock::ipc::RunName::new(r).map_err(|e| (2, e.to_string()))?,
-        None => flock::ipc::RunName::from_scenario_name(&sc.name),
-    };
-    let opts = leader::Options {
-        run: run.clone(),
-        profile,
-        d: sc.params.d,
-        wait_world: Duration::from_secs_f64(cli.wait_world),
-        wait_again: cli.wait,
-    };
+    let opts = leader::Options::from_scenario(
+        &cli.scenario,
+        cli.run.as_deref(),
+        Duration::from_secs_f64(cli.wait_world),
+        cli.wait,
+    )
+    .map_err(|e| (2, e))?;
+    let run = opts.run.clone();
     match leader::run(&opts) {
         Ok(leader::Exit::WorldGone) => {
             Err((3, format!("the world of run `{run}` is gone; exiting")))

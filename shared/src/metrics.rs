@@ -172,7 +172,8 @@ mod tests {
         // C = rank(L)/(N − 1) = (N − components)/(N − 1), components counted
         // by hand for each drawing
         let all = |n| vec![true; n];
-        let cases: &[(usize, &[(usize, usize)], usize)] = &[
+        type Case<'a> = (usize, &'a [(usize, usize)], usize);
+        let cases: &[Case] = &[
             // no edge: every robot alone
             (4, &[], 4),
             // a path 0-1-2-3

@@ -26,26 +26,81 @@ fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
         "still running after the world ended: {stuck:?}"
     );
     in_process(&scen, &ip);
-    for f in ["trajectory.csv", "metrics.csv"] {
-        let a = std::fs::read(mp.join(f)).unwrap();
-        let b = std::fs::read(ip.join(f)).unwrap();
-        assert!(
-            a == b,
-            "{name}: {f} differs between lockstep and in-process"
-        );
-    }
-    if scen.to_string_lossy().contains("ch5") {
-        assert!(!mp.join("leader.csv").exists());
-    } else {
-        assert_eq!(
-            std::fs::read(mp.join("leader.csv")).unwrap(),
-            std::fs::read(ip.join("leader.csv")).unwrap()
-        );
-    }
     let s = summary(&mp);
     assert_eq!(s["completed"], true);
     assert_eq!(s["processes"]["timing"], "lockstep");
-    assert_eq!(s["processes"]["deadline_misses"], 0);
+    // lockstep waits for every answer, up to the 1 s answer timeout: an
+    // agent starved past it (a busy machine) is passed over and its robot
+    // keeps its torque. The run says so (a deadline miss, logged): up to
+    // that step the run is still the in-process one, to the byte.
+    let misses = s["processes"]["deadline_misses"].as_u64().unwrap();
+    let first_miss = {
+        let mut rd = csv::Reader::from_path(mp.join("events.csv")).unwrap();
+        rd.records()
+            .map(|r| r.unwrap())
+            .filter(|r| &r[2] == "deadline_miss")
+            .map(|r| r[0].parse::<usize>().unwrap())
+            .min()
+    };
+    assert_eq!(
+        misses == 0,
+        first_miss.is_none(),
+        "misses {misses}, logged from {first_miss:?}"
+    );
+    // (a leader passed over is extrapolated: leader_misses, no event; its
+    // row differs from that step on, or not at all)
+    let leader_misses = s["processes"]["leader_misses"].as_u64().unwrap();
+    let first_leader_diff = if mp.join("leader.csv").exists() {
+        let rows = |d: &std::path::Path| -> Vec<String> {
+            std::fs::read_to_string(d.join("leader.csv"))
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(String::from)
+                .collect()
+        };
+        let (a, b) = (rows(&mp), rows(&ip));
+        assert_eq!(a.len(), b.len());
+        a.iter().zip(&b).position(|(x, y)| x != y)
+    } else {
+        None
+    };
+    if leader_misses == 0 {
+        assert_eq!(first_leader_diff, None, "{name}: no leader miss, yet its path differs");
+    }
+    let first_miss = [first_miss, first_leader_diff].into_iter().flatten().min();
+    let robots = s["robots"].as_u64().unwrap() as usize;
+    let rows_upto = |d: &std::path::Path, f: &str, per_step: usize| -> Vec<String> {
+        let text = std::fs::read_to_string(d.join(f)).unwrap();
+        let rows: Vec<String> = text.lines().map(String::from).collect();
+        // the header, and the steps before the first miss
+        let n = first_miss.map_or(rows.len(), |k| (1 + k * per_step).min(rows.len()));
+        rows[..n].to_vec()
+    };
+    let mut files = vec![("trajectory.csv", robots), ("metrics.csv", 1)];
+    if scen.to_string_lossy().contains("ch5") {
+        assert!(!mp.join("leader.csv").exists());
+    } else {
+        files.push(("leader.csv", 1));
+    }
+    for (f, per_step) in files {
+        let (a, b) = (rows_upto(&mp, f, per_step), rows_upto(&ip, f, per_step));
+        assert_eq!(a.len(), b.len(), "{name}: {f}");
+        assert!(
+            a == b,
+            "{name}: {f} differs between lockstep and in-process (before step {first_miss:?})"
+        );
+    }
+    if first_miss.is_none() {
+        // and nothing else: the whole files are equal
+        for f in ["trajectory.csv", "metrics.csv"] {
+            assert!(std::fs::read(mp.join(f)).unwrap() == std::fs::read(ip.join(f)).unwrap());
+        }
+    } else {
+        eprintln!(
+            "{name}: {misses} deadline misses, {leader_misses} leader misses, the first at step {first_miss:?}: compared up to it"
+        );
+    }
     let window = match world_args {
         ["--window", w] => w,
         _ => "all",

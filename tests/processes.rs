@@ -66,7 +66,10 @@ fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
         None
     };
     if leader_misses == 0 {
-        assert_eq!(first_leader_diff, None, "{name}: no leader miss, yet its path differs");
+        assert_eq!(
+            first_leader_diff, None,
+            "{name}: no leader miss, yet its path differs"
+        );
     }
     let first_miss = [first_miss, first_leader_diff].into_iter().flatten().min();
     let robots = s["robots"].as_u64().unwrap() as usize;
@@ -430,6 +433,23 @@ fn named_missing(err: &str) -> Vec<u32> {
                 .unwrap_or_else(|_| panic!("`{x}` in {err}"))
         })
         .collect()
+}
+
+#[test]
+fn the_missing_ids_are_read_from_the_worlds_message() {
+    let msg = |what: &str| {
+        format!("error: after 2 s still waiting for {what} of run `r`: start them with `agent --run r --id <i>`")
+    };
+    assert_eq!(named_missing(&msg("the agents of robots 9, 10")), [9, 10]);
+    assert_eq!(
+        named_missing(&msg("the agents of robots 3, 9, 10")),
+        [3, 9, 10]
+    );
+    assert_eq!(
+        named_missing(&msg("the agents of robots 10 and the leader")),
+        [10]
+    );
+    assert!(named_missing(&msg("the leader")).is_empty());
 }
 
 /// Agents 1…8 of the ten are started, 9 and 10 never: the world gives up

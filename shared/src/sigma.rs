@@ -25,10 +25,14 @@ mod tests {
     fn known_values() {
         // (√(1 + εx²) − 1)/ε at ε = 0.2, computed independently to 40 digits
         // (Python's decimal module): x = 0.57 gives 0.1598934097517944755…,
-        // x = R_s = 3 gives 3.3666002653407554797… (SPEC §3 rounds them to
-        // 0.157 and 3.367; the first of those is off in the third digit).
+        // x = R_s = 3 gives 3.3666002653407554797…, and robots 6–7 of
+        // ch. 7, 0.4√2 ≈ 0.566 m apart (x² = 0.32), give
+        // (√1.064 − 1)/0.2 = 0.1575187832910507006… (docs/model.md: 0.1575;
+        // the 0.157 this test once took for ‖0.57 m‖_σ)
         assert!((sigma_of_distance(0.57, 0.2) - 0.159_893_409_751_794_5).abs() < 1e-15);
         assert!((sigma_of_distance(3.0, 0.2) - 3.366_600_265_340_755_5).abs() < 1e-14);
+        let d67 = (3.9f64 - 3.5).hypot(3.9 - 3.5);
+        assert!((sigma_of_distance(d67, 0.2) - 0.157_518_783_291_050_7).abs() < 1e-15);
         assert!((sigma_norm([0.3, 0.4], 0.2) - sigma_of_distance(0.5, 0.2)).abs() < 1e-16);
         assert_eq!(sigma_norm([0.0, 0.0], 0.2), 0.0);
         // small x: ‖x‖_σ = x²/2 − εx⁴/8 + …, large x: ‖x‖_σ → x/√ε

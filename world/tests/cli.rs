@@ -114,8 +114,10 @@ fn divergence_is_reported_with_time_and_robot_and_a_nonzero_exit() {
     );
     assert!((t - step as f64 * 0.01).abs() < 1e-9, "{s}");
     assert!((1..=10).contains(&robot));
-    // the literal reading blows up within the first 0.1 s (docs/study.md),
-    // through the scenario's speed guard of 100 m/s or a non-finite value
+    // the literal reading blows up within the first 0.1 s: on the σ-norm
+    // argument robots 6 and 7 (0.566 m apart) feel about 3000 m/s²
+    // (docs/model.md, the APF-1 argument), which passes the scenario's
+    // 100 m/s speed guard within a few 10 ms steps (or turns non-finite)
     assert!(step >= 1 && t < 0.1, "{s}");
     match d["bound"].as_f64() {
         Some(b) => {

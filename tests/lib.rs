@@ -331,3 +331,79 @@ pub fn in_process(scenario: &Path, out: &Path) -> world::observe::Summary {
     .expect("in-process run")
     .summary
 }
+
+/// The in-process engine replaying what a multi-process run reports: the
+/// leader as its `leader.csv` logged it, and the torque of each robot held
+/// at each step its `events.csv` logs a deadline miss for.
+pub struct Replay {
+    pub leader: Vec<flock::Body>,
+    pub held: std::collections::BTreeSet<(u64, usize)>,
+}
+
+impl world::Controllers for Replay {
+    fn begin_step(&mut self, w: &mut world::World) -> anyhow::Result<Option<flock::Body>> {
+        Ok(w.leader_profile().map(|_| self.leader[w.k as usize]))
+    }
+    fn torques(
+        &mut self,
+        w: &mut world::World,
+        torques: &mut [flock::Torque],
+    ) -> anyhow::Result<()> {
+        let previous = torques.to_vec();
+        world::InProcess.torques(w, torques)?;
+        for (i, tau) in torques.iter_mut().enumerate() {
+            if self.held.contains(&(w.k, i)) {
+                *tau = previous[i];
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Replays the multi-process run in `run_out` (see [`Replay`]) into `out`:
+/// its `trajectory.csv` and `metrics.csv` must be those of the run, byte
+/// for byte, however many misses a busy machine caused.
+pub fn replay(scenario: &std::path::Path, run_out: &std::path::Path, out: &std::path::Path) {
+    let sc = flock::Scenario::load(scenario).unwrap();
+    let index = |id: &str| {
+        let id: u32 = id.parse().unwrap();
+        sc.ids.iter().position(|&i| i == id).unwrap()
+    };
+    let mut rd = csv::Reader::from_path(run_out.join("events.csv")).unwrap();
+    let held = rd
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| &r[2] == "deadline_miss")
+        .map(|r| (r[0].parse().unwrap(), index(&r[3])))
+        .collect();
+    let leader = match csv::Reader::from_path(run_out.join("leader.csv")) {
+        Ok(mut rd) => rd
+            .records()
+            .map(|r| {
+                let r = r.unwrap();
+                let f = |k: usize| r[k].parse::<f64>().unwrap();
+                flock::Body {
+                    p: [f(1), f(2)],
+                    theta: f(3),
+                    v: f(4),
+                    omega: f(5),
+                }
+            })
+            .collect(),
+        Err(_) => Vec::new(),
+    };
+    std::fs::create_dir_all(out).unwrap();
+    let w = world::World::new(sc);
+    let mut o =
+        world::output::RunOutput::create(out, &w, world::output::LogOptions::default()).unwrap();
+    let r = world::run(
+        w,
+        &mut Replay { leader, held },
+        &mut o,
+        "in-process",
+        &mut (),
+        &|| false,
+    )
+    .unwrap();
+    assert!(r.summary.completed);
+}

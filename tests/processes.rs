@@ -94,6 +94,15 @@ fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
             "{name}: {f} differs between lockstep and in-process (before step {first_miss:?})"
         );
     }
+    // and after it too, the run is the law with exactly those misses held
+    let rp = dir.path().join("replay");
+    replay(&scen, &mp, &rp);
+    for f in ["trajectory.csv", "metrics.csv"] {
+        assert!(
+            std::fs::read(mp.join(f)).unwrap() == std::fs::read(rp.join(f)).unwrap(),
+            "{name}: {f} is not the in-process law with the run's {misses} misses held"
+        );
+    }
     if first_miss.is_none() {
         // and nothing else: the whole files are equal
         for f in ["trajectory.csv", "metrics.csv"] {

@@ -48,6 +48,18 @@ fn realtime_ch7_runs_in_real_time_and_reports_its_misses() {
         misses,
         "every miss is logged"
     );
+    // the run is the in-process law with exactly the misses it reports: an
+    // in-process replay that holds the torque of every robot at every step
+    // its events.csv logs a deadline miss for, with the leader as its
+    // leader.csv logged it, gives its trajectory to the byte
+    let rp = dir.path().join("replay");
+    replay(&scenario("thesis-ch7.toml"), &out, &rp);
+    for f in ["trajectory.csv", "metrics.csv"] {
+        assert!(
+            std::fs::read(out.join(f)).unwrap() == std::fs::read(rp.join(f)).unwrap(),
+            "{f} is not the in-process law with the run's {misses} misses held"
+        );
+    }
     let rejected = p["rejected_torques"].as_u64().unwrap();
     let leader_misses = p["leader_misses"].as_u64().unwrap();
     // a held torque or an extrapolated leader changes the trajectory from

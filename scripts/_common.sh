@@ -11,27 +11,56 @@ need_bins() {
         echo "$(basename "$0"): build failed" >&2; exit 1; }
 }
 
-# pick_run NAME-OR-EMPTY: prints the run to act on (the only live one when
-# none is named), or fails with a message.
+# pick_run NAME-OR-EMPTY: prints the run to act on — among the runs this
+# user started (the registry records each world's owner): the named one,
+# or the only one when none is named — or fails with a message that lists
+# what is running.
 pick_run() {
-    local want="$1" runs
-    runs="$("$BIN/world" runs 2>/dev/null | awk '{print $1}')"
+    local want="$1" mine all others
+    mine="$("$BIN/world" runs --mine 2>/dev/null)"
+    all="$("$BIN/world" runs 2>/dev/null)"
+    others="$(grep -vxF -f <(printf '%s\n' "$mine") <<<"$all" | grep .)"
     if [ -n "$want" ]; then
-        grep -qx -- "$want" <<<"$runs" || { echo "$(basename "$0"): no live world of run '$want'" >&2; return 1; }
-        echo "$want"; return 0
+        if awk '{print $1}' <<<"$mine" | grep -qxF -- "$want"; then echo "$want"; return 0; fi
+        if awk '{print $1}' <<<"$all" | grep -qxF -- "$want"; then
+            echo "$(basename "$0"): run '$want' was started by another user; not touching it" >&2
+        else
+            echo "$(basename "$0"): no live world of run '$want'" >&2
+        fi
+        return 1
     fi
-    case "$(grep -c . <<<"$runs")" in
-        0) echo "$(basename "$0"): no flock is running" >&2; return 1 ;;
-        1) echo "$runs" ;;
-        *) echo "$(basename "$0"): several flocks are running ($(tr '\n' ' ' <<<"$runs")); choose one with --run" >&2; return 1 ;;
+    case "$(grep -c . <<<"$mine")" in
+        0) echo "$(basename "$0"): no flock of yours is running" >&2
+           [ -n "$others" ] && { echo "other users' flocks (not touched):" >&2; sed 's/^/  /' <<<"$others" >&2; }
+           return 1 ;;
+        1) awk '{print $1}' <<<"$mine" ;;
+        *) echo "$(basename "$0"): several of your flocks are running; choose one with --run:" >&2
+           sed 's/^/  /' <<<"$mine" >&2
+           return 1 ;;
     esac
 }
 
-# agent_pid RUN ID: the pid of that robot's agent process, if alive
+# is_proc_of PID RUN WHAT: whether PID is alive, this user's, and its
+# command line says `--run RUN` and WHAT (e.g. `--id 3`): the pid the world
+# reported is not one a new process reused
+is_proc_of() {
+    local pid="$1" run="$2" what="$3" cmd
+    [ -n "$pid" ] && [ -r "/proc/$pid/cmdline" ] || return 1
+    [ "$(stat -c %u "/proc/$pid" 2>/dev/null)" = "$(id -u)" ] || return 1
+    cmd=" $(tr '\0' ' ' <"/proc/$pid/cmdline")"
+    [[ "$cmd" == *" --run $run "* ]] && [[ "$cmd" == *" $what "* ]]
+}
+
+# agent_pid RUN ID: the pid of that robot's agent process, as the run's
+# world knows it from the agent's messages, if that process is alive
 agent_pid() {
-    pgrep -f -- "/agent --run $1 --id $2( |\$)" | head -n 1
+    local p
+    p="$("$BIN/world" runs --run "$1" --agent-pid "$2" 2>/dev/null)" || return 0
+    is_proc_of "$p" "$1" "--id $2" && echo "$p"
 }
 
 leader_pid() {
-    pgrep -f -- "/leader --run $1( |\$)" | head -n 1
+    local p
+    p="$("$BIN/world" runs --run "$1" --leader-pid 2>/dev/null)" || return 0
+    is_proc_of "$p" "$1" "--scenario" && echo "$p"
 }

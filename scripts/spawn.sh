@@ -81,15 +81,26 @@ trap on_signal INT TERM
 echo "spawn.sh: run '$RUN' ($MODE): world, ${N} agents$([ "$HAS_LEADER" = yes ] && echo ", leader") → $OUT" >&2
 "$BIN/world" run "$SCEN" --mode "$MODE" --run "$RUN" --out "$OUT" "${EXTRA[@]}" &
 WORLD_PID=$!
-# the world has claimed the output folder once it copied the scenario into it
-for _ in $(seq 1 200); do
-    [ -f "$OUT/scenario.toml" ] && break
+# Start the agents only once the world accepted the run: it claims the run
+# name in the registry (with its own pid) only after it has locked and
+# checked the output folder. A world that refuses (a non-empty folder, a
+# run name in use, too little space…) exits instead: then nothing else is
+# started and nothing is written into that folder.
+RECORD="${FLOCK_RUNTIME_DIR:-/tmp/flocksim}/$RUN/world.json"
+accepted=0
+for _ in $(seq 1 1200); do   # at most 60 s
     kill -0 "$WORLD_PID" 2>/dev/null || break
+    if grep -qE "\"pid\": *$WORLD_PID([^0-9]|\$)" "$RECORD" 2>/dev/null; then accepted=1; break; fi
     sleep 0.05
 done
-if ! kill -0 "$WORLD_PID" 2>/dev/null; then
+if [ $accepted -eq 0 ]; then
+    if kill -0 "$WORLD_PID" 2>/dev/null; then
+        echo "spawn.sh: the world (pid $WORLD_PID) did not claim run '$RUN' within 60 s; stopping it" >&2
+        kill -TERM "$WORLD_PID" 2>/dev/null
+    fi
     wait "$WORLD_PID"; rc=$?
-    echo "spawn.sh: the world did not start (exit $rc)" >&2
+    [ $rc -eq 0 ] && rc=1
+    echo "spawn.sh: the world did not start (exit $rc); no agent was started and nothing was written into $OUT" >&2
     exit $rc
 fi
 LOGS="$OUT/logs"

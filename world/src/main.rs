@@ -68,6 +68,16 @@ enum Cmd {
         /// Print whether it has a leader (yes/no).
         #[arg(long, requires = "run")]
         has_leader: bool,
+        /// Print the pid of this robot's agent process, as the world knows
+        /// it from the agent's messages (exit 1 when it knows none).
+        #[arg(long, requires = "run", value_name = "ID")]
+        agent_pid: Option<u32>,
+        /// Print the pid of the leader process, as the world knows it.
+        #[arg(long, requires = "run")]
+        leader_pid: bool,
+        /// Only the runs this user started.
+        #[arg(long)]
+        mine: bool,
     },
     /// Draw the figures of a run (SVG and PNG) into <dir>/figures/.
     Plot {
@@ -175,15 +185,23 @@ fn real_main(cli: Cli) -> Result<i32> {
             ids,
             scenario,
             has_leader,
+            agent_pid,
+            leader_pid,
+            mine,
         } => {
-            let runs = flock::ipc::registry::live_runs();
+            let runs = if mine {
+                flock::ipc::registry::my_live_runs()
+            } else {
+                flock::ipc::registry::live_runs()
+            };
             match run {
                 None => {
                     for r in &runs {
                         println!(
-                            "{} pid {} {} {} robots{}",
+                            "{} pid {} uid {} {} {} robots{}",
                             r.run,
                             r.pid,
+                            r.uid.map_or("?".into(), |u| u.to_string()),
                             r.mode,
                             r.robots.len(),
                             if r.leader { " + leader" } else { "" }
@@ -209,6 +227,18 @@ fn real_main(cli: Cli) -> Result<i32> {
                         println!("{}", r.scenario_path);
                     } else if has_leader {
                         println!("{}", if r.leader { "yes" } else { "no" });
+                    } else if agent_pid.is_some() || leader_pid {
+                        let known = RunName::new(&r.run)
+                            .map(|n| flock::ipc::registry::read_pids(&n))
+                            .unwrap_or_default();
+                        let pid = match agent_pid {
+                            Some(id) => known.agent(id),
+                            None => known.leader,
+                        };
+                        match pid {
+                            Some(p) => println!("{p}"),
+                            None => return Ok(1),
+                        }
                     } else {
                         println!("{}", serde_json::to_string_pretty(r)?);
                     }
@@ -226,11 +256,14 @@ fn real_main(cli: Cli) -> Result<i32> {
                 times,
                 ..Default::default()
             };
-            match world::plot::plot_run(&dir, &opts) {
-                Ok(files) => {
+            match world::plot::plot_run_report(&dir, &opts) {
+                Ok(p) => {
+                    for n in &p.notes {
+                        eprintln!("warning: {n}");
+                    }
                     println!(
-                        "wrote {} figures into {}",
-                        files.len(),
+                        "wrote {} into {}",
+                        p.count(),
                         dir.join("figures").display()
                     );
                     Ok(0)

@@ -141,6 +141,8 @@ pub struct MultiProcess {
     /// Steps in a row for which the live leader's state did not come.
     leader_streak: u64,
     leader_pid: Option<u32>,
+    /// The pids last written to the registry (for the scripts).
+    known_pids: registry::KnownPids,
     leader_misses: u64,
     /// Torques refused: for another step (late ones included) or not finite.
     rejected_torques: u64,
@@ -294,6 +296,7 @@ impl MultiProcess {
             leader_alive: true,
             leader_streak: 0,
             leader_pid: None,
+            known_pids: registry::KnownPids::default(),
             leader_misses: 0,
             rejected_torques: 0,
             refused_claims: 0,
@@ -534,6 +537,25 @@ impl MultiProcess {
         Ok(())
     }
 
+    /// Tells the scripts (through the registry) which process is which
+    /// robot's, when that changed: they kill by these pids, not by name.
+    fn publish_pids(&mut self) {
+        let now = registry::KnownPids {
+            leader: self.leader_pid,
+            agents: self
+                .agents
+                .iter()
+                .filter_map(|a| a.pid.map(|p| (a.id, p)))
+                .collect(),
+        };
+        if now != self.known_pids {
+            if let Err(e) = registry::write_pids(&self.opts.run, &now) {
+                eprintln!("warning: {e}");
+            }
+            self.known_pids = now;
+        }
+    }
+
     fn lost_torque(&self, w: &World, i: usize) -> Torque {
         match self.opts.lost {
             LostPolicy::Brake | LostPolicy::Obstacle => {
@@ -554,6 +576,7 @@ fn list(ids: &[u32]) -> String {
 impl Controllers for MultiProcess {
     fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>> {
         let k = w.k;
+        self.publish_pids();
         if let Timing::Realtime { period, .. } = self.opts.timing {
             let p = period.as_nanos() as u64;
             let t0 = *self.t0_ns.get_or_insert_with(monotonic_ns);
@@ -826,6 +849,8 @@ impl Controllers for MultiProcess {
         // misses (realtime) and robots without a controller
         let mut suspicious = None;
         let mut unresponsive = Vec::new();
+        // this step's misses, exactly as the summary counts them
+        let mut step_misses = 0;
         for a in 0..self.agents.len() {
             let (i, alive, answered) = {
                 let ag = &self.agents[a];
@@ -837,6 +862,7 @@ impl Controllers for MultiProcess {
             // zero-order hold: the previous torque stays
             let ag = &mut self.agents[a];
             ag.misses += 1;
+            step_misses += 1;
             ag.consecutive_misses += 1;
             // silent, not merely late: a slow agent that answers after the
             // deadline is heard, and is not taken for a stopped one
@@ -899,7 +925,7 @@ impl Controllers for MultiProcess {
             self.start_late_ns,
             (wait_us * 1e3) as u64,
             answered,
-            self.agents.len() - answered - lost,
+            step_misses,
             lost,
         );
         self.steps += 1;

@@ -26,6 +26,10 @@ pub struct WorldRecord {
     /// The scenario file the world runs (absolute), for scripts that restart a leader.
     #[serde(default)]
     pub scenario_path: String,
+    /// The user who started the world (scripts act on this user's runs
+    /// only); `None` in records of older builds (then the file's owner).
+    #[serde(default)]
+    pub uid: Option<u32>,
 }
 
 impl WorldRecord {
@@ -51,6 +55,7 @@ impl WorldRecord {
             mode: mode.into(),
             scenario: scenario.into(),
             scenario_path: scenario_path.into(),
+            uid: Some(current_uid()),
         }
     }
 
@@ -75,6 +80,12 @@ impl WorldRecord {
     pub fn is_alive(&self) -> bool {
         pid_alive(self.pid)
     }
+}
+
+/// The real user id of this process.
+pub fn current_uid() -> u32 {
+    // SAFETY: getuid cannot fail.
+    unsafe { libc::getuid() }
 }
 
 /// Whether a process exists (and is not a zombie we could reap).
@@ -224,15 +235,19 @@ impl WorldWatch {
     }
 }
 
-/// Every run with a live world.
+/// Every run with a live world, whoever started it.
 pub fn live_runs() -> Vec<WorldRecord> {
     let mut out = Vec::new();
     if let Ok(rd) = std::fs::read_dir(runtime_dir()) {
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
             if let Ok(run) = RunName::new(&name) {
-                if let Ok(Some(rec)) = read(&run) {
+                if let Ok(Some(mut rec)) = read(&run) {
                     if rec.is_alive() {
+                        if rec.uid.is_none() {
+                            use std::os::unix::fs::MetadataExt;
+                            rec.uid = std::fs::metadata(world_file(&run)).ok().map(|m| m.uid());
+                        }
                         out.push(rec);
                     }
                 }
@@ -243,10 +258,83 @@ pub fn live_runs() -> Vec<WorldRecord> {
     out
 }
 
+/// The runs with a live world that this user started.
+pub fn my_live_runs() -> Vec<WorldRecord> {
+    let me = current_uid();
+    live_runs()
+        .into_iter()
+        .filter(|r| r.uid == Some(me))
+        .collect()
+}
+
+fn pids_file(run: &RunName) -> PathBuf {
+    run_dir(run).join("pids")
+}
+
+/// The pids of a run's processes as its world knows them (from their
+/// messages), written by the world whenever one changes: one line per
+/// process, `leader <pid>` or `<robot id> <pid>`.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct KnownPids {
+    pub leader: Option<u32>,
+    /// (robot id, pid), by robot id.
+    pub agents: Vec<(u32, u32)>,
+}
+
+impl KnownPids {
+    pub fn agent(&self, id: u32) -> Option<u32> {
+        self.agents.iter().find(|(i, _)| *i == id).map(|&(_, p)| p)
+    }
+
+    fn to_text(&self) -> String {
+        let mut s = String::new();
+        if let Some(p) = self.leader {
+            s.push_str(&format!("leader {p}\n"));
+        }
+        for (id, p) in &self.agents {
+            s.push_str(&format!("{id} {p}\n"));
+        }
+        s
+    }
+
+    fn parse(text: &str) -> Self {
+        let mut k = KnownPids::default();
+        for line in text.lines() {
+            let mut w = line.split_whitespace();
+            let (Some(who), Some(pid)) = (w.next(), w.next().and_then(|p| p.parse().ok())) else {
+                continue;
+            };
+            if who == "leader" {
+                k.leader = Some(pid);
+            } else if let Ok(id) = who.parse() {
+                k.agents.push((id, pid));
+            }
+        }
+        k
+    }
+}
+
+/// Writes the pids the world knows (atomically), next to its record.
+pub fn write_pids(run: &RunName, pids: &KnownPids) -> Result<(), IpcError> {
+    let dir = run_dir(run);
+    let tmp = dir.join(format!(".pids.{}", std::process::id()));
+    std::fs::write(&tmp, pids.to_text())
+        .and_then(|_| std::fs::rename(&tmp, pids_file(run)))
+        .map_err(|e| IpcError::Registry(format!("{}: {e}", dir.display())))
+}
+
+/// The pids run `run`'s world knows (none when it wrote none yet).
+pub fn read_pids(run: &RunName) -> KnownPids {
+    std::fs::read_to_string(pids_file(run))
+        .map(|t| KnownPids::parse(&t))
+        .unwrap_or_default()
+}
+
 /// Removes the record if it is ours.
 pub fn release(run: &RunName) {
     if let Ok(Some(rec)) = read(run) {
         if rec.pid == std::process::id() {
+            let _ = std::fs::remove_file(pids_file(run));
             let _ = std::fs::remove_file(world_file(run));
             let _ = std::fs::remove_dir(run_dir(run));
         }
@@ -295,6 +383,26 @@ mod tests {
             .to_string()
             .contains("rebuild"));
         std::fs::remove_dir_all(dir).ok();
+    }
+
+    #[test]
+    fn known_pids_round_trip_and_records_carry_the_owner() {
+        let k = KnownPids {
+            leader: Some(42),
+            agents: vec![(1, 100), (7, 107)],
+        };
+        let back = KnownPids::parse(&k.to_text());
+        assert_eq!(back, k);
+        assert_eq!(back.agent(7), Some(107));
+        assert_eq!(back.agent(2), None);
+        assert_eq!(KnownPids::parse("garbage\n3 x\n"), KnownPids::default());
+        let run = RunName::new("uid-test").unwrap();
+        let rec = WorldRecord::new(&run, vec![1], false, "lockstep", "x");
+        assert_eq!(rec.uid, Some(current_uid()));
+        // a record of an older build (no uid) still reads
+        let old = r#"{"run":"a","pid":1,"iceoryx2":"x","message_version":1,"robots":[],"leader":false,"mode":"lockstep","scenario":"s"}"#;
+        let r: WorldRecord = serde_json::from_str(old).unwrap();
+        assert_eq!(r.uid, None);
     }
 
     #[test]

@@ -305,8 +305,11 @@ pub fn table(r: &LatencyReport) -> String {
     let mut o = String::new();
     writeln!(
         o,
-        "  latency ({}, window {}, {} steps, {} met every deadline) [µs]:",
-        r.timing, r.dispatch_window, r.steps, r.steps_meeting_deadline
+        "  latency ({}, window {}, {} steps, {} of them with a deadline miss) [µs]:",
+        r.timing,
+        r.dispatch_window,
+        r.steps,
+        r.steps - r.steps_meeting_deadline.min(r.steps)
     )
     .ok();
     writeln!(
@@ -378,5 +381,18 @@ mod tests {
         assert!((rep.run["to_world"].p50_us - 18.0).abs() < 0.1);
         assert!(rep.per_agent.contains_key(&1) && !rep.per_agent.contains_key(&2));
         assert!(table(&rep).contains("round_trip"));
+    }
+
+    #[test]
+    fn the_table_counts_the_steps_with_a_miss_as_the_summary_does() {
+        let mut r = LatencyRecorder::new("realtime", "4", &[1, 2], None);
+        // three steps, one of them with a miss
+        r.step(0, None, 1_000, 2, 0, 0);
+        r.step(1, None, 1_000, 1, 1, 0);
+        r.step(2, None, 1_000, 2, 0, 0);
+        let rep = r.report();
+        assert_eq!(rep.steps_meeting_deadline, 2);
+        let t = table(&rep);
+        assert!(t.contains("3 steps, 1 of them with a deadline miss"), "{t}");
     }
 }

@@ -223,8 +223,11 @@ pub fn run(
 
 /// A short human summary of a run.
 pub fn describe(s: &Summary) -> String {
-    let f = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v:.4}"));
-    let t = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2} s"));
+    let t = |x: Option<f64>| {
+        x.map_or("all below 0.01: not reached".to_string(), |v| {
+            format!("all below 0.01 from {v:.2} s")
+        })
+    };
     let mut o = String::new();
     use std::fmt::Write;
     let status = if let Some(d) = &s.diverged {
@@ -248,19 +251,31 @@ pub fn describe(s: &Summary) -> String {
         s.g0_edges
     )
     .ok();
+    // a clearance only when there is an obstacle; a distance only when
+    // there are two robots
+    let mut near = Vec::new();
+    if let Some(d) = s.min_pair_distance {
+        near.push(format!("min pair distance {d:.4} m"));
+    }
+    if let Some(c) = s.min_obstacle_clearance {
+        near.push(format!("min obstacle clearance {c:.4} m"));
+    }
     writeln!(
         o,
-        "  collisions: {} (min pair distance {} m, min obstacle clearance {} m); max cohesive radius {:.3} m",
+        "  collisions: {}{}; max cohesive radius {:.3} m",
         s.collisions,
-        f(s.min_pair_distance),
-        f(s.min_obstacle_clearance),
+        if near.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", near.join(", "))
+        },
         s.max_cohesive_radius
     )
     .ok();
     if let Some(c) = s.final_consensus {
         writeln!(
             o,
-            "  consensus: final errors v {:.2e}, ω {:.2e}, θ {:.2e}; all below 0.01 from {}",
+            "  consensus: final errors v {:.2e}, ω {:.2e}, θ {:.2e}; {}",
             c.v,
             c.omega,
             c.theta,
@@ -271,7 +286,7 @@ pub fn describe(s: &Summary) -> String {
     if let Some(c) = s.final_leader_consensus {
         writeln!(
             o,
-            "  against the leader: v {:.2e}, ω {:.2e}, θ {:.2e}; all below 0.01 from {}",
+            "  against the leader: v {:.2e}, ω {:.2e}, θ {:.2e}; {}",
             c.v,
             c.omega,
             c.theta,
@@ -300,13 +315,15 @@ pub fn describe(s: &Summary) -> String {
     if let Some(p) = &s.processes {
         writeln!(
             o,
-            "  processes ({}, run `{}`): {} agents, start-up {:.2} s, deadline misses {} ({:.3} %), leader extrapolated {} times, max start jitter {:.2} ms",
+            "  processes ({}, run `{}`): {} agents, start-up {:.2} s, deadline misses {} ({:.3} % of agent-steps) at {} of {} steps, leader extrapolated {} times, max start jitter {:.2} ms",
             p.timing,
             p.run,
             p.agents,
             p.startup_seconds,
             p.deadline_misses,
             100.0 * p.deadline_miss_rate,
+            p.steps - p.steps_meeting_deadline.min(p.steps),
+            p.steps,
             p.leader_misses,
             p.max_start_jitter_ms
         )

@@ -325,20 +325,22 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
     )?;
     bar.bar.clear();
     drop(ctl);
-    if a.plot {
-        match world::plot::plot_run(&a.out, &world::plot::PlotOptions::default()) {
-            Ok(files) if !a.quiet => println!(
-                "  figures: {} files in {}",
-                files.len(),
-                a.out.join("figures").display()
-            ),
-            Ok(_) => {}
-            Err(e) => eprintln!("warning: the figures could not be drawn: {e}"),
-        }
-    }
     if !a.quiet {
         print!("{}", run::describe(&outcome.summary));
         println!("  output: {}", a.out.display());
+    }
+    // after the summary: the figures describe the run just reported
+    if a.plot {
+        match world::plot::plot_run_report(&a.out, &world::plot::PlotOptions::default()) {
+            Ok(p) if !a.quiet => {
+                for n in &p.notes {
+                    eprintln!("warning: {n}");
+                }
+                println!("  figures: {} in {}", p.count(), a.out.join("figures").display())
+            }
+            Ok(_) => {}
+            Err(e) => eprintln!("warning: the figures could not be drawn: {e}"),
+        }
     }
     if let Some(e) = &outcome.write_error {
         eprintln!(

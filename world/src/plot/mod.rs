@@ -188,6 +188,35 @@ pub const DEFAULT_BODY_RADIUS: f64 = 0.2;
 /// Reads the run in `dir` and writes its figures into `<dir>/figures/`
 /// (each as `.svg` and `.png`); returns the files written.
 pub fn plot_run(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotError> {
+    plot_run_report(dir, opts).map(|p| p.files)
+}
+
+/// What [`plot_run_report`] drew.
+#[derive(Debug, Clone)]
+pub struct Plotted {
+    /// Every file written (each figure as SVG and PNG).
+    pub files: Vec<PathBuf>,
+    /// The figures drawn (file stems).
+    pub figures: Vec<&'static str>,
+    /// What the user should know: a snapshot time outside the log, drawn
+    /// at its nearest logged step.
+    pub notes: Vec<String>,
+}
+
+impl Plotted {
+    /// `6 figures (12 files, SVG and PNG)`.
+    pub fn count(&self) -> String {
+        format!(
+            "{} figure{} ({} files, SVG and PNG)",
+            self.figures.len(),
+            if self.figures.len() == 1 { "" } else { "s" },
+            self.files.len()
+        )
+    }
+}
+
+/// [`plot_run`], saying which figures it drew and what it had to adjust.
+pub fn plot_run_report(dir: &Path, opts: &PlotOptions) -> Result<Plotted, PlotError> {
     if !dir.is_dir() {
         return Err(PlotError::NotAFolder {
             path: dir.to_owned(),
@@ -201,10 +230,33 @@ pub fn plot_run(dir: &Path, opts: &PlotOptions) -> Result<Vec<PathBuf>, PlotErro
         source,
     })?;
     let mut written = Vec::new();
+    let mut drawn = Vec::new();
     for fig in figures::list(&run) {
         written.extend(render(&out, &run, fig)?);
+        drawn.push(fig.stem());
     }
-    Ok(written)
+    let mut notes = Vec::new();
+    for (asked, snap) in opts.times.iter().zip(&run.traj.snapshots) {
+        if let SnapshotTime::At(t) = asked {
+            // further than half a logged interval from what was drawn
+            let tol = if run.traj.steps > 1 {
+                0.5 * (run.traj.t_last - run.traj.t_first) / (run.traj.steps - 1) as f64
+            } else {
+                0.0
+            } + 1e-9;
+            if (snap.t - t).abs() > tol {
+                notes.push(format!(
+                    "snapshot time {t} s is outside the log ({} to {} s): drew t = {} s instead",
+                    run.traj.t_first, run.traj.t_last, snap.t
+                ));
+            }
+        }
+    }
+    Ok(Plotted {
+        files: written,
+        figures: drawn,
+        notes,
+    })
 }
 
 fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {

@@ -105,7 +105,11 @@ fn spawn_sh_into_a_refused_folder_starts_nothing_and_writes_nothing() {
     );
     let said = text(&o);
     assert!(!o.status.success(), "{said}");
-    assert_eq!(o.status.code(), Some(2), "a refused folder is bad input: {said}");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "a refused folder is bad input: {said}"
+    );
     // the world's reason and spawn.sh's own message
     assert!(said.contains("is not empty"), "{said}");
     assert!(said.contains("spawn.sh: the world did not start"), "{said}");
@@ -127,18 +131,35 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
     std::fs::create_dir_all(&runtime).unwrap();
     bins();
     // nothing running
-    let o = run_bounded(script("kill-agent.sh", &runtime).arg("1"), dir.path(), "k0", 60);
+    let o = run_bounded(
+        script("kill-agent.sh", &runtime).arg("1"),
+        dir.path(),
+        "k0",
+        60,
+    );
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
-    assert!(text(&o).contains("no flock of yours is running"), "{}", text(&o));
+    assert!(
+        text(&o).contains("no flock of yours is running"),
+        "{}",
+        text(&o)
+    );
 
     // another user's flock (pid 1 is alive): listed, never touched
     let other = unique_run("otheruser");
     fake_record(&runtime, &other, 1, my_uid().wrapping_add(1));
-    let o = run_bounded(script("kill-agent.sh", &runtime).arg("1"), dir.path(), "k1", 60);
+    let o = run_bounded(
+        script("kill-agent.sh", &runtime).arg("1"),
+        dir.path(),
+        "k1",
+        60,
+    );
     let said = text(&o);
     assert_eq!(o.status.code(), Some(1), "{said}");
     assert!(said.contains("no flock of yours is running"), "{said}");
-    assert!(said.contains("other users' flocks") && said.contains(&other), "{said}");
+    assert!(
+        said.contains("other users' flocks") && said.contains(&other),
+        "{said}"
+    );
     let o = run_bounded(
         script("kill-agent.sh", &runtime).args(["--run", &other, "1"]),
         dir.path(),
@@ -154,7 +175,11 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
         60,
     );
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
-    assert!(text(&o).contains("no flock of yours is running"), "{}", text(&o));
+    assert!(
+        text(&o).contains("no flock of yours is running"),
+        "{}",
+        text(&o)
+    );
 
     // a decoy whose command line looks like agent 1's (what matching by
     // binary path and arguments would kill), started before the flock
@@ -196,7 +221,8 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
             .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
     };
     assert!(
-        wait_until(Duration::from_secs(90), || known() == Some(agent1.to_string())),
+        wait_until(Duration::from_secs(90), || known()
+            == Some(agent1.to_string())),
         "the world never reported agent 1's pid {agent1}: {:?}",
         known()
     );
@@ -213,14 +239,25 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
         let said = text(&o);
         assert_eq!(o.status.code(), Some(1), "{name}: {said}");
         assert!(said.contains("several of your flocks"), "{name}: {said}");
-        assert!(said.contains(&run) && said.contains(&second), "{name}: {said}");
-        assert!(!said.contains(&other), "{name} listed another user's run: {said}");
+        assert!(
+            said.contains(&run) && said.contains(&second),
+            "{name}: {said}"
+        );
+        assert!(
+            !said.contains(&other),
+            "{name} listed another user's run: {said}"
+        );
     }
     std::fs::remove_dir_all(runtime.join(&second)).unwrap();
 
     // one flock of this user: kill-agent.sh kills agent 1 by the pid its
     // world knows, not the decoy
-    let o = run_bounded(script("kill-agent.sh", &runtime).arg("1"), dir.path(), "k4", 60);
+    let o = run_bounded(
+        script("kill-agent.sh", &runtime).arg("1"),
+        dir.path(),
+        "k4",
+        60,
+    );
     let said = text(&o);
     assert!(o.status.success(), "{said}");
     assert!(
@@ -236,7 +273,12 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
         "the decoy was killed: {said}"
     );
     // a robot whose agent the world knows is dead: nothing to kill
-    let o = run_bounded(script("kill-agent.sh", &runtime).arg("1"), dir.path(), "k5", 60);
+    let o = run_bounded(
+        script("kill-agent.sh", &runtime).arg("1"),
+        dir.path(),
+        "k5",
+        60,
+    );
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     assert!(text(&o).contains("has no live agent"), "{}", text(&o));
 

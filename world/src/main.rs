@@ -36,7 +36,8 @@ enum Cmd {
         #[arg(long, short)]
         out: PathBuf,
     },
-    /// Turn a run's trajectory.bin into trajectory.csv.
+    /// Turn a run's trajectory.zst (--log-format compact) or trajectory.bin
+    /// (bincode) into trajectory.csv.
     Export {
         /// The run's output folder.
         dir: PathBuf,
@@ -139,7 +140,12 @@ fn real_main(cli: Cli) -> Result<i32> {
                 println!("wrote {} ({} steps)", x.path.display(), x.steps);
                 Ok(match x.shortfall() {
                     Some(m) => {
-                        eprintln!("error: {}: {m}", dir.join("trajectory.bin").display());
+                        let log = if dir.join(output::compact::COMPACT_FILE).exists() {
+                            output::compact::COMPACT_FILE
+                        } else {
+                            "trajectory.bin"
+                        };
+                        eprintln!("error: {}: {m}", dir.join(log).display());
                         exit::INCOMPLETE
                     }
                     None => exit::OK,
@@ -261,11 +267,7 @@ fn real_main(cli: Cli) -> Result<i32> {
                     for n in &p.notes {
                         eprintln!("warning: {n}");
                     }
-                    println!(
-                        "wrote {} into {}",
-                        p.count(),
-                        dir.join("figures").display()
-                    );
+                    println!("wrote {} into {}", p.count(), dir.join("figures").display());
                     Ok(0)
                 }
                 Err(e) => {

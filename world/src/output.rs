@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 mod block;
+pub mod compact;
 mod export;
 pub mod folder;
 pub mod space;
@@ -43,8 +44,11 @@ pub enum TrajectoryFormat {
     /// `trajectory.csv`, one row per step per robot.
     #[default]
     Csv,
-    /// `trajectory.bin`, compact bincode records (`world export` makes the CSV).
+    /// `trajectory.bin`, bincode records of f64 (`world export` makes the CSV).
     Bincode,
+    /// `trajectory.zst`, f32 columns in zstd frames (`world export` makes
+    /// the CSV): the smallest, at 7 significant digits.
+    Compact,
 }
 
 /// One row of `trajectory.csv`: the state at t_k and the torque computed from it.
@@ -105,6 +109,7 @@ pub struct BinStep {
 enum Trajectory {
     Csv(Box<CsvOut>),
     Bin(BlockFile),
+    Compact(Box<compact::CompactOut>),
 }
 
 /// Decimals that print every multiple of `step` exactly (0.01 → 2).
@@ -141,6 +146,7 @@ impl Default for LogOptions {
 pub const RUN_FILES: &[&str] = &[
     "trajectory.csv",
     "trajectory.bin",
+    compact::COMPACT_FILE,
     "leader.csv",
     "metrics.csv",
     "events.csv",
@@ -227,6 +233,20 @@ impl RunOutput {
                 f.write_out()?;
                 group.join(f.clone());
                 Trajectory::Bin(f)
+            }
+            TrajectoryFormat::Compact => {
+                let h = compact::CompactHeader {
+                    magic: compact::COMPACT_MAGIC,
+                    version: compact::COMPACT_VERSION,
+                    step: sc.step,
+                    t_decimals: decimals as u32,
+                    ids: sc.ids.clone(),
+                    steps: sc.steps,
+                    every,
+                };
+                let c = compact::CompactOut::create(&dir.join(compact::COMPACT_FILE), &h)?;
+                group.join(c.block_file());
+                Trajectory::Compact(Box::new(c))
             }
         };
         let leader = match sc.leader {
@@ -315,6 +335,19 @@ impl RunOutput {
                     let rec = BinStep { k: w.k, rows };
                     bincode::serde::encode_into_std_write(&rec, f, bincode::config::standard())?;
                 }
+                Trajectory::Compact(c) => {
+                    c.step(
+                        w.k,
+                        (0..w.n()).filter(|&i| w.active[i]).map(|i| {
+                            let s = &w.robots[i];
+                            let t = torques[i];
+                            (
+                                w.scenario.ids[i],
+                                [s.x, s.y, s.theta, s.v, s.omega, t[0], t[1]],
+                            )
+                        }),
+                    );
+                }
             }
         }
         if let (Some(c), Some(l)) = (&mut self.leader, w.leader) {
@@ -361,6 +394,8 @@ impl RunOutput {
         match &mut self.traj {
             Trajectory::Csv(c) => c.end_step()?,
             Trajectory::Bin(f) => f.mark(),
+            // marked when its frame is written
+            Trajectory::Compact(_) => {}
         }
         if let Some(l) = &mut self.leader {
             l.end_step()?;
@@ -384,11 +419,23 @@ impl RunOutput {
             path: self.dir.clone(),
             source,
         })?;
-        let due = force || self.group.due();
+        let compact = match &mut self.traj {
+            Trajectory::Compact(c) => Some(c),
+            _ => None,
+        };
+        let due = force || self.group.due() || compact.as_ref().is_some_and(|c| c.full());
         // the first summary as soon as it can say what the files hold
-        let first = self.written.is_none() && !self.group.pending();
+        let first = self.written.is_none()
+            && !self.group.pending()
+            && !compact.as_ref().is_some_and(|c| c.pending());
         if !(due || first) {
             return Ok(());
+        }
+        // the steps gathered since the last write become one zstd frame
+        if let Some(c) = compact {
+            c.flush().inspect_err(|e| {
+                self.failed = Some(e.to_string());
+            })?;
         }
         // the summary is staged before the files are written and renamed
         // into place right after them: a kill between the two (one rename

@@ -329,7 +329,11 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
-    if let Some(p) = s.processes.as_ref().filter(|p| !p.never_controlled.is_empty()) {
+    if let Some(p) = s
+        .processes
+        .as_ref()
+        .filter(|p| !p.never_controlled.is_empty())
+    {
         let ids: Vec<String> = p.never_controlled.iter().map(|i| i.to_string()).collect();
         writeln!(
             o,

@@ -336,7 +336,11 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
                 for n in &p.notes {
                     eprintln!("warning: {n}");
                 }
-                println!("  figures: {} in {}", p.count(), a.out.join("figures").display())
+                println!(
+                    "  figures: {} in {}",
+                    p.count(),
+                    a.out.join("figures").display()
+                )
             }
             Ok(_) => {}
             Err(e) => eprintln!("warning: the figures could not be drawn: {e}"),

@@ -115,7 +115,13 @@ fn world_plot_counts_figures_and_says_when_a_time_is_outside_the_log() {
     let (n, m) = figure_count(&said).expect("N figures (M files");
     let pngs = std::fs::read_dir(out.join("figures"))
         .unwrap()
-        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "png"))
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
         .count();
     assert_eq!(n, pngs, "{said}");
     assert_eq!(m, 2 * pngs, "{said}");
@@ -131,6 +137,10 @@ fn world_plot_counts_figures_and_says_when_a_time_is_outside_the_log() {
         .output()
         .unwrap();
     assert!(o.status.success());
-    assert!(o.stderr.is_empty(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     std::fs::remove_dir_all(dir).ok();
 }

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     /// Bad input: no log, or not one.
-    #[error("cannot open {}: {err}; give the output folder of a run made with --log-format bincode", path.display())]
+    #[error("cannot open {}: {err}; give the output folder of a run made with --log-format bincode or compact", path.display())]
     NoLog { path: PathBuf, err: io::Error },
     #[error("{} has no valid header: it is not a trajectory log", .0.display())]
     BadHeader(PathBuf),
@@ -69,9 +69,13 @@ impl Exported {
     }
 }
 
-/// Turns `trajectory.bin` into `trajectory.csv` (the same bytes a CSV run
-/// writes), whole steps only.
+/// Turns the run's binary log into `trajectory.csv`: `trajectory.zst`
+/// (f32 values) when there is one, else `trajectory.bin` (the same bytes a
+/// CSV run writes); whole steps only.
 pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
+    if dir.join(super::compact::COMPACT_FILE).exists() {
+        return super::compact::export(dir);
+    }
     let bin = dir.join("trajectory.bin");
     let f = File::open(&bin).map_err(|err| ExportError::NoLog {
         path: bin.clone(),

@@ -10,6 +10,9 @@ use std::path::Path;
 const CSV_ROW: u64 = 160;
 /// Bytes of one robot's record in `trajectory.bin` (about 57 measured).
 const BIN_ROW: u64 = 60;
+/// Bytes of one robot's step in `trajectory.zst`: 32 uncompressed, zstd
+/// takes it to about 13–20 (measured; a flock at rest compresses best).
+const COMPACT_ROW: u64 = 24;
 /// Bytes of one step's `metrics.csv` row (about 220 measured).
 const METRICS_ROW: u64 = 240;
 /// `leader.csv` (about 55 measured).
@@ -40,6 +43,7 @@ pub fn estimate(sc: &Scenario, format: TrajectoryFormat, every: u64, multi: bool
     let row = match format {
         TrajectoryFormat::Csv => CSV_ROW,
         TrajectoryFormat::Bincode => BIN_ROW,
+        TrajectoryFormat::Compact => COMPACT_ROW,
     };
     let mut per_step = METRICS_ROW;
     if sc.leader.is_some() {

@@ -279,7 +279,11 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
 
     let traj_path = dir.join("trajectory.csv");
     if !traj_path.exists() {
-        let bin = dir.join("trajectory.bin");
+        let bin = [crate::output::compact::COMPACT_FILE, "trajectory.bin"]
+            .iter()
+            .map(|f| dir.join(f))
+            .find(|p| p.exists())
+            .unwrap_or_else(|| dir.join("trajectory.bin"));
         if bin.exists() {
             if opts.export_bin {
                 crate::output::export_csv(dir).map_err(|e| PlotError::Export {
@@ -290,7 +294,8 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
                 return Err(PlotError::Missing {
                     path: traj_path,
                     hint: format!(
-                        " (the run logged trajectory.bin: run `world export {}` first)",
+                        " (the run logged {}: run `world export {}` first)",
+                        bin.file_name().unwrap_or_default().to_string_lossy(),
                         dir.display()
                     ),
                 });

@@ -294,6 +294,7 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
+    let count = |n: u64, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
     let d = &s.demand;
     let peak = |p: Option<crate::observe::Peak>, unit: &str| {
         p.map_or("—".to_string(), |p| {
@@ -305,11 +306,11 @@ pub fn describe(s: &Summary) -> String {
     };
     writeln!(
         o,
-        "  the law demanded: peak |u| {}; peak wheel torque {}; the safeguard acted at {} steps ({} robot-steps)",
+        "  the law demanded: peak |u| {}; peak wheel torque {}; the safeguard acted at {} ({})",
         peak(d.peak_acceleration, "m/s²"),
         peak(d.peak_torque, "N·m"),
-        d.safeguard_steps,
-        d.safeguard_robot_steps
+        count(d.safeguard_steps, "step"),
+        count(d.safeguard_robot_steps, "robot-step")
     )
     .ok();
     if let Some(p) = &s.processes {

@@ -563,8 +563,10 @@ where
     let (grid_area, strip) = body.split_vertically(h.saturating_sub(70));
     let (rows, cols) = grid(snaps.len());
     let panels = grid_area.split_evenly((rows, cols));
+    // the legend names an obstacle only when a panel shows one
+    let mut obstacle_shown = false;
     for (panel, s) in panels.iter().zip(&snaps) {
-        snapshot_panel(panel, run, s)?;
+        obstacle_shown |= snapshot_panel(panel, run, s)?;
     }
     let g = &run.geo;
     let mut entries = vec![(
@@ -591,17 +593,18 @@ where
     if run.leader.is_some() {
         entries.push((Mark::Triangle(BLACK), "virtual leader".into()));
     }
-    if !g.obstacles.is_empty() {
+    if obstacle_shown {
         entries.push((Mark::Disc(OBSTACLE), "obstacle".into()));
     }
     legend(&strip, &entries, true)
 }
 
+/// One snapshot; whether it shows (part of) an obstacle.
 fn snapshot_panel<DB: DrawingBackend>(
     panel: &DrawingArea<DB, Shift>,
     run: &Run,
     s: &super::Snapshot,
-) -> DrawResult
+) -> Result<bool, Box<dyn std::error::Error + Send + Sync>>
 where
     DB::ErrorType: 'static,
 {
@@ -655,9 +658,11 @@ where
     let px_per_m = f64::from(pw) / (view.x1 - view.x0);
     let n = pts.len();
 
+    let mut obstacle_shown = false;
     for &(ctr, r) in &g.obstacles {
         let poly = geom::clip_polygon(&view, &geom::circle(ctr, r, 72));
         if poly.len() >= 3 {
+            obstacle_shown = true;
             c.plotting_area()
                 .draw(&Polygon::new(poly, OBSTACLE.mix(0.85).filled()))?;
         }
@@ -729,7 +734,7 @@ where
             c.plotting_area().draw(&Polygon::new(tri, BLACK.filled()))?;
         }
     }
-    Ok(())
+    Ok(obstacle_shown)
 }
 
 // ---------------------------------------------------------------- trajectories
@@ -1066,6 +1071,83 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
+/// A histogram on log axes: latencies span decades (a few µs of a quiet
+/// step, milliseconds of a preempted one), so the bins are spaced evenly in
+/// log(µs) and the counts are drawn on a log scale too, where a single
+/// late sample still shows. Values ≤ 0 fall into the first bin.
+fn log_histogram<DB: DrawingBackend>(
+    panel: &DrawingArea<DB, Shift>,
+    title: &str,
+    stats: &str,
+    sorted: &[f64],
+) -> DrawResult
+where
+    DB::ErrorType: 'static,
+{
+    const BINS: usize = 40;
+    let area = panel.titled(title, font(CAPTION))?;
+    let lo = sorted
+        .iter()
+        .copied()
+        .find(|v| *v > 0.0)
+        .unwrap_or(1.0)
+        .max(0.01);
+    let hi = sorted[sorted.len() - 1].max(lo * 10.0);
+    let ratio = (hi / lo).powf(1.0 / BINS as f64);
+    let edge = |b: usize| lo * ratio.powi(b as i32);
+    let mut counts = [0u64; BINS];
+    for &v in sorted {
+        let b = if v > lo {
+            ((v / lo).ln() / ratio.ln()) as usize
+        } else {
+            0
+        };
+        counts[b.min(BINS - 1)] += 1;
+    }
+    let top = (*counts.iter().max().unwrap_or(&1) as f64 * 2.0).max(2.0);
+    let mut c = ChartBuilder::on(&area)
+        .margin(MARGIN)
+        .margin_right(MARGIN_RIGHT)
+        .x_label_area_size(X_LABELS)
+        .y_label_area_size(Y_LABELS)
+        .caption(stats, font(TICK + 1))
+        .build_cartesian_2d((edge(0)..edge(BINS)).log_scale(), (0.8..top).log_scale())?;
+    c.configure_mesh()
+        .x_desc(format!("{title} [µs], log scale"))
+        .y_desc("count (log)")
+        .axis_desc_style(font(AXIS))
+        .label_style(font(TICK))
+        .bold_line_style(RGBColor(215, 215, 215))
+        .light_line_style(RGBColor(242, 242, 242))
+        .x_label_formatter(&|v| significant(*v))
+        .y_label_formatter(&|v| significant(*v))
+        .draw()?;
+    c.draw_series(
+        counts
+            .iter()
+            .enumerate()
+            .filter(|(_, &n)| n > 0)
+            .map(|(b, &n)| {
+                Rectangle::new(
+                    [(edge(b), 0.8), (edge(b + 1), n as f64)],
+                    TAB10[0].mix(0.75).filled(),
+                )
+            }),
+    )?;
+    Ok(())
+}
+
+/// A tick label of a log axis: two significant digits (`3`, `25`, `1200`,
+/// `0.05`).
+fn significant(v: f64) -> String {
+    if !(v.is_finite() && v > 0.0) {
+        return tick(v);
+    }
+    let mag = v.log10().floor() as i32;
+    let step = 10f64.powi(mag - 1);
+    tick((v / step).round() * step)
+}
+
 fn latency<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run) -> DrawResult
 where
     DB::ErrorType: 'static,
@@ -1080,48 +1162,15 @@ where
     for (name, vals) in &l.columns {
         let mut s = vals.clone();
         s.sort_by(f64::total_cmp);
-        let (lo, hi) = (s[0], s[s.len() - 1]);
-        let bins = 40usize;
-        let width = if hi > lo {
-            (hi - lo) / bins as f64
-        } else {
-            1.0
-        };
-        let mut counts = vec![0u64; bins];
-        for &v in &s {
-            let b = (((v - lo) / width) as usize).min(bins - 1);
-            counts[b] += 1;
-        }
-        let top = *counts.iter().max().unwrap_or(&1) as f64 * 1.1;
         let short = name.trim_end_matches("_us").replace('_', " ");
-        let cap = format!(
-            "{short}: n = {}, median {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        let stats = format!(
+            "n = {}, median {:.1}, p99 {:.1}, max {:.1} µs",
             s.len(),
             quantile(&s, 0.5),
             quantile(&s, 0.99),
-            hi
+            s[s.len() - 1]
         );
-        let mut c = xy_chart(
-            &panels[k],
-            Some(&cap),
-            lo..lo + width * bins as f64,
-            0.0..top.max(1.0),
-            &format!("{short} [µs]"),
-            "count",
-        )?;
-        c.draw_series(
-            counts
-                .iter()
-                .enumerate()
-                .filter(|(_, &n)| n > 0)
-                .map(|(b, &n)| {
-                    let x0 = lo + b as f64 * width;
-                    Rectangle::new(
-                        [(x0, 0.0), (x0 + width, n as f64)],
-                        TAB10[0].mix(0.75).filled(),
-                    )
-                }),
-        )?;
+        log_histogram(&panels[k], &short, &stats, &s)?;
         k += 1;
     }
     if let Some((names, pts)) = &l.round_trip {

@@ -11,7 +11,8 @@ const CSV_ROW: u64 = 160;
 /// Bytes of one robot's record in `trajectory.bin` (about 57 measured).
 const BIN_ROW: u64 = 60;
 /// Bytes of one robot's step in `trajectory.zst`: 32 uncompressed, zstd
-/// takes it to about 13–20 (measured; a flock at rest compresses best).
+/// takes it to about 16 (16.4 measured on a 10,000-robot lattice, 20 s; a
+/// flock at rest compresses better).
 const COMPACT_ROW: u64 = 24;
 /// Bytes of one step's `metrics.csv` row (about 220 measured).
 const METRICS_ROW: u64 = 240;

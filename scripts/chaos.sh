@@ -5,7 +5,7 @@
 #   scripts/chaos.sh [--run <name>] [--rate <kills per second>] [--duration <s>]
 #                    [--restart-after <s>] [--leader] [--signal <SIG>] [--seed <n>]
 #
-# Defaults: the one flock that is running, 1 kill/s for 10 s, restart 0.5 s
+# Defaults: your one running flock (never another user's), 1 kill/s for 10 s, restart 0.5 s
 # after each kill, agents only, SIGKILL. Restarted processes end with the
 # world, like the ones spawn.sh started.
 set -uo pipefail

@@ -3,7 +3,8 @@
 #
 #   scripts/kill-agent.sh [--run <name>] <id>|random [--signal <SIG>]
 #
-# Default: the one flock that is running, SIGKILL. Prints what it did.
+# Default: your one running flock (never another user's), SIGKILL. Kills
+# the pid the world knows for that robot. Prints what it did.
 set -uo pipefail
 . "$(dirname "$0")/_common.sh"
 
@@ -12,7 +13,7 @@ while [ $# -gt 0 ]; do
     case "$1" in
         --run) RUN="${2:-}"; shift 2 ;;
         --signal) SIG="${2:-}"; shift 2 ;;
-        -h|--help) sed -n '2,6p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         -*) echo "kill-agent.sh: unknown option $1" >&2; exit 2 ;;
         *) TARGET="$1"; shift ;;
     esac

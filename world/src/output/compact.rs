@@ -15,8 +15,8 @@
 //!
 //! The planes put the bytes that change slowly (sign, exponent, high
 //! mantissa) next to each other, which is what lets zstd shrink float
-//! columns (XOR with the step before gained 1 % more: not done). f32 keeps about 7 significant
-//! digits: 10 µm at 100 m, 1e-7 rad of θ.
+//! columns (XOR with the step before gained 1 % more: not done). f32 keeps
+//! about 7 significant digits: 10 µm at 100 m, 1e-7 rad of θ.
 
 use super::block::{csv_out, BlockFile, WriteError};
 use super::export::{ExportError, Exported};

@@ -332,16 +332,13 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
     // after the summary: the figures describe the run just reported
     if a.plot {
         match world::plot::plot_run_report(&a.out, &world::plot::PlotOptions::default()) {
-            Ok(p) if !a.quiet => {
-                for n in &p.notes {
-                    eprintln!("warning: {n}");
-                }
-                println!(
-                    "  figures: {} in {}",
-                    p.count(),
-                    a.out.join("figures").display()
-                )
-            }
+            // (the default snapshot times past a short run's end are
+            // drawn at its end without a word: nobody asked for them)
+            Ok(p) if !a.quiet => println!(
+                "  figures: {} in {}",
+                p.count(),
+                a.out.join("figures").display()
+            ),
             Ok(_) => {}
             Err(e) => eprintln!("warning: the figures could not be drawn: {e}"),
         }

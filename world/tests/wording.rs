@@ -70,6 +70,9 @@ fn a_run_without_obstacles_or_consensus_says_so_plainly() {
     assert!(figures_at > summary_at, "{out}");
     let (n, m) = figure_count(&out[figures_at..]).expect("N figures (M files");
     assert!(n >= 4 && m == 2 * n, "{out}");
+    // the default snapshot at 5 s, past this run's end, is no warning
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("warning"), "{err}");
     std::fs::remove_dir_all(dir).ok();
 }
 

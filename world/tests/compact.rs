@@ -113,7 +113,7 @@ fn compact_log_is_zstd_and_a_cut_short_one_exports_its_whole_steps() {
     );
     let got = rows(&z.join("trajectory.csv"));
     assert!(
-        !got.is_empty() && got.len() % 10 == 0 && got.len() < 20010,
+        !got.is_empty() && got.len().is_multiple_of(10) && got.len() < 20010,
         "{}",
         got.len()
     );

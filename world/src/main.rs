@@ -36,7 +36,8 @@ enum Cmd {
         #[arg(long, short)]
         out: PathBuf,
     },
-    /// Turn a run's trajectory.bin into trajectory.csv.
+    /// Turn a run's trajectory.zst (--log-format compact) or trajectory.bin
+    /// (bincode) into trajectory.csv.
     Export {
         /// The run's output folder.
         dir: PathBuf,
@@ -68,6 +69,16 @@ enum Cmd {
         /// Print whether it has a leader (yes/no).
         #[arg(long, requires = "run")]
         has_leader: bool,
+        /// Print the pid of this robot's agent process, as the world knows
+        /// it from the agent's messages (exit 1 when it knows none).
+        #[arg(long, requires = "run", value_name = "ID")]
+        agent_pid: Option<u32>,
+        /// Print the pid of the leader process, as the world knows it.
+        #[arg(long, requires = "run")]
+        leader_pid: bool,
+        /// Only the runs this user started.
+        #[arg(long)]
+        mine: bool,
     },
     /// Draw the figures of a run (SVG and PNG) into <dir>/figures/.
     Plot {
@@ -129,7 +140,12 @@ fn real_main(cli: Cli) -> Result<i32> {
                 println!("wrote {} ({} steps)", x.path.display(), x.steps);
                 Ok(match x.shortfall() {
                     Some(m) => {
-                        eprintln!("error: {}: {m}", dir.join("trajectory.bin").display());
+                        let log = if dir.join(output::compact::COMPACT_FILE).exists() {
+                            output::compact::COMPACT_FILE
+                        } else {
+                            "trajectory.bin"
+                        };
+                        eprintln!("error: {}: {m}", dir.join(log).display());
                         exit::INCOMPLETE
                     }
                     None => exit::OK,
@@ -175,15 +191,23 @@ fn real_main(cli: Cli) -> Result<i32> {
             ids,
             scenario,
             has_leader,
+            agent_pid,
+            leader_pid,
+            mine,
         } => {
-            let runs = flock::ipc::registry::live_runs();
+            let runs = if mine {
+                flock::ipc::registry::my_live_runs()
+            } else {
+                flock::ipc::registry::live_runs()
+            };
             match run {
                 None => {
                     for r in &runs {
                         println!(
-                            "{} pid {} {} {} robots{}",
+                            "{} pid {} uid {} {} {} robots{}",
                             r.run,
                             r.pid,
+                            r.uid.map_or("?".into(), |u| u.to_string()),
                             r.mode,
                             r.robots.len(),
                             if r.leader { " + leader" } else { "" }
@@ -209,6 +233,18 @@ fn real_main(cli: Cli) -> Result<i32> {
                         println!("{}", r.scenario_path);
                     } else if has_leader {
                         println!("{}", if r.leader { "yes" } else { "no" });
+                    } else if agent_pid.is_some() || leader_pid {
+                        let known = RunName::new(&r.run)
+                            .map(|n| flock::ipc::registry::read_pids(&n))
+                            .unwrap_or_default();
+                        let pid = match agent_pid {
+                            Some(id) => known.agent(id),
+                            None => known.leader,
+                        };
+                        match pid {
+                            Some(p) => println!("{p}"),
+                            None => return Ok(1),
+                        }
                     } else {
                         println!("{}", serde_json::to_string_pretty(r)?);
                     }
@@ -226,13 +262,12 @@ fn real_main(cli: Cli) -> Result<i32> {
                 times,
                 ..Default::default()
             };
-            match world::plot::plot_run(&dir, &opts) {
-                Ok(files) => {
-                    println!(
-                        "wrote {} figures into {}",
-                        files.len(),
-                        dir.join("figures").display()
-                    );
+            match world::plot::plot_run_report(&dir, &opts) {
+                Ok(p) => {
+                    for n in &p.notes {
+                        eprintln!("warning: {n}");
+                    }
+                    println!("wrote {} into {}", p.count(), dir.join("figures").display());
                     Ok(0)
                 }
                 Err(e) => {

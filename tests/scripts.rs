@@ -187,15 +187,16 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
     let mut procs = Procs::default();
     let decoy = procs.spawn(
         "decoy",
-        Command::new("sh").args([
-            "-c",
-            "sleep 300",
-            "/x/target/debug/agent",
-            "--run",
-            &run,
-            "--id",
-            "1",
-        ]),
+        Command::new("bash")
+            .args([
+                "-c",
+                // exec: the decoy is this very pid (which kill_all kills),
+                // its command line that of agent 1 of this run
+                "exec -a \"/x/target/debug/agent --run $0 --id 1\" sleep 300",
+                &run,
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null()),
     );
     let scen = with_duration("thesis-ch5.toml", 300.0, dir.path());
     let out = dir.path().join("out");

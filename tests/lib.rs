@@ -234,12 +234,8 @@ pub fn assert_clean(run: &str) {
     let _ = flock::ipc::cleanup::clean_run(&r);
     let left = flock::ipc::cleanup::leftovers(&r);
     assert!(left.is_empty(), "run {run} left: {left:?}");
-    assert!(
-        !flock::ipc::registry::run_dir(&r)
-            .join("world.json")
-            .exists(),
-        "run {run} left its registry entry"
-    );
+    let dir = flock::ipc::registry::run_dir(&r);
+    assert!(!dir.exists(), "run {run} left its registry entry {}", dir.display());
 }
 
 /// Asserts that nothing of the run remains *without* cleaning first: the

@@ -151,9 +151,7 @@ fn remove_dead_world_record(run: &str, killed_pid: Option<u32>) {
     let r = flock::ipc::RunName::new(run).unwrap();
     if let Ok(Some(rec)) = flock::ipc::registry::read(&r) {
         if killed_pid.is_none_or(|p| p == rec.pid) && !rec.is_alive() {
-            let dir = flock::ipc::registry::run_dir(&r);
-            let _ = std::fs::remove_file(dir.join("world.json"));
-            let _ = std::fs::remove_dir(&dir);
+            flock::ipc::registry::remove_entry(&r);
         }
     }
 }

@@ -94,16 +94,20 @@ pub fn clean_run(run: &RunName) -> Vec<String> {
         .map(|n| format!("cleaned dead node {n}"))
         .collect();
     // a killed world cannot remove its registry entry
-    if let Ok(Some(rec)) = super::registry::read(run) {
-        if !rec.is_alive() {
-            let dir = super::registry::run_dir(run);
-            let _ = std::fs::remove_file(dir.join("world.json"));
-            let _ = std::fs::remove_dir(&dir);
+    match super::registry::read(run) {
+        Ok(Some(rec)) if !rec.is_alive() => {
+            super::registry::remove_entry(run);
             done.push(format!(
                 "removed the registry entry of dead world pid {}",
                 rec.pid
             ));
         }
+        // what a world left without its record (its published pids)
+        Ok(None) if super::registry::run_dir(run).exists() => {
+            super::registry::remove_entry(run);
+            done.push("removed a registry folder without a record".into());
+        }
+        _ => {}
     }
     if !live_nodes(run).is_empty() {
         return done;

@@ -334,11 +334,17 @@ pub fn read_pids(run: &RunName) -> KnownPids {
 pub fn release(run: &RunName) {
     if let Ok(Some(rec)) = read(run) {
         if rec.pid == std::process::id() {
-            let _ = std::fs::remove_file(pids_file(run));
-            let _ = std::fs::remove_file(world_file(run));
-            let _ = std::fs::remove_dir(run_dir(run));
+            remove_entry(run);
         }
     }
+}
+
+/// Removes run `run`'s registry entry whole: its record, the pids its world
+/// published, and the folder (for a world that is gone).
+pub fn remove_entry(run: &RunName) {
+    let _ = std::fs::remove_file(pids_file(run));
+    let _ = std::fs::remove_file(world_file(run));
+    let _ = std::fs::remove_dir(run_dir(run));
 }
 
 #[cfg(test)]

@@ -235,7 +235,11 @@ pub fn assert_clean(run: &str) {
     let left = flock::ipc::cleanup::leftovers(&r);
     assert!(left.is_empty(), "run {run} left: {left:?}");
     let dir = flock::ipc::registry::run_dir(&r);
-    assert!(!dir.exists(), "run {run} left its registry entry {}", dir.display());
+    assert!(
+        !dir.exists(),
+        "run {run} left its registry entry {}",
+        dir.display()
+    );
 }
 
 /// Asserts that nothing of the run remains *without* cleaning first: the
@@ -402,4 +406,16 @@ pub fn replay(scenario: &std::path::Path, run_out: &std::path::Path, out: &std::
     )
     .unwrap();
     assert!(r.summary.completed);
+}
+
+/// A run's `events.csv` as (step, kind, robot, detail) rows.
+pub fn events(out: &Path) -> Vec<(u64, String, String, String)> {
+    let mut rd = csv::Reader::from_path(out.join("events.csv")).expect("events.csv");
+    rd.records()
+        .map(|r| {
+            let r = r.unwrap();
+            let field = |k: usize| r[k].to_string();
+            (r[0].parse().unwrap(), field(2), field(3), field(4))
+        })
+        .collect()
 }

@@ -838,7 +838,8 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
             );
         }
         assert!(
-            !ev.iter().any(|e| &e[2] == "agent_unresponsive" && &e[3] == "7"),
+            !ev.iter()
+                .any(|e| &e[2] == "agent_unresponsive" && &e[3] == "7"),
             "{policy}: a dead agent is lost by its pid, not passed over"
         );
         let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
@@ -892,14 +893,10 @@ fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obst
     assert_eq!(s["processes"]["lost_policy"], "obstacle");
     assert_eq!(s["events"]["agent_lost"], 1);
     assert_eq!(s["collisions"], 0, "the others avoid its body");
-    let mut rd = csv::Reader::from_path(out.join("events.csv")).unwrap();
-    let lost = rd
-        .records()
-        .map(|r| r.unwrap())
-        .find(|r| &r[2] == "agent_lost")
-        .unwrap();
-    assert!(lost[4].contains("robot obstacle"), "{lost:?}");
-    let lost_at: u64 = lost[0].parse().unwrap();
+    let ev = events(&out);
+    let lost = ev.iter().find(|e| e.1 == "agent_lost").unwrap();
+    assert!(lost.3.contains("robot obstacle"), "{lost:?}");
+    let lost_at = lost.0;
     // braked to rest and left behind: at the end robot 3 stands still and
     // the flock, which follows the leader at 3 m/s, is far beyond R_s
     let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
@@ -952,13 +949,8 @@ fn a_stopped_agent_or_leader_is_unresponsive_in_lockstep_and_rejoins_when_contin
     assert!(st.success(), "{st:?}");
     let s = summary(&out);
     assert_eq!(s["completed"], true, "{}", s["diverged"]);
-    let mut rd = csv::Reader::from_path(out.join("events.csv")).unwrap();
-    let ev: Vec<(String, String)> = rd
-        .records()
-        .map(|r| r.unwrap())
-        .map(|r| (r[2].to_string(), r[3].to_string()))
-        .collect();
-    let has = |k: &str, r: &str| ev.iter().any(|e| e.0 == k && e.1 == r);
+    let ev = events(&out);
+    let has = |k: &str, r: &str| ev.iter().any(|e| e.1 == k && e.2 == r);
     assert!(has("agent_unresponsive", "4"), "{ev:?}");
     assert!(has("agent_rejoined", "4"), "{ev:?}");
     assert!(has("leader_unresponsive", ""), "{ev:?}");

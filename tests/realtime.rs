@@ -122,16 +122,6 @@ fn realtime_ch7_runs_in_real_time_and_reports_its_misses() {
     assert_left_nothing(&run);
 }
 
-fn events(out: &std::path::Path) -> Vec<(u64, String, String)> {
-    let mut rd = csv::Reader::from_path(out.join("events.csv")).expect("events.csv");
-    rd.records()
-        .map(|r| {
-            let r = r.unwrap();
-            (r[0].parse().unwrap(), r[2].to_string(), r[3].to_string())
-        })
-        .collect()
-}
-
 /// Waits until the run's trajectory has reached simulated time `t`.
 fn wait_sim_time(out: &std::path::Path, t: f64) {
     let bytes_per_step = 10.0 * 120.0;
@@ -651,7 +641,11 @@ fn three_agents_killed_at_once_in_ch7_become_obstacles_and_take_back_their_robot
     // held torques are the machine's doing, not the policy's)
     assert_eq!(ev.iter().filter(|e| e.1 == "agent_lost").count(), 3);
     if s["processes"]["deadline_miss_rate"].as_f64().unwrap() < 0.01 {
-        assert_eq!(s["collisions"], 0, "{}", s["processes"]["deadline_miss_rate"]);
+        assert_eq!(
+            s["collisions"], 0,
+            "{}",
+            s["processes"]["deadline_miss_rate"]
+        );
     }
     assert_clean(&run);
 }

@@ -203,19 +203,25 @@ fn lookahead_gradient(law: &Law, me: &Body, nb: &Body, p_ij: [f64; 2]) -> ([f64;
 /// (5-5)/(6-4)/(7-3) under the safeguard (with [`Safeguard::OFF`], the
 /// thesis's law itself).
 pub fn acceleration(law: &Law, view: &View) -> [f64; 2] {
-    let (u, _) = demanded(law, view);
-    law.safeguard.limit(u, view.own.v, view.own.omega).0
+    limited(law, view).0
+}
+
+/// u_i after the safeguard's limits, u_i as demanded, and whether any part
+/// of the safeguard acted.
+fn limited(law: &Law, view: &View) -> ([f64; 2], [f64; 2], bool) {
+    let (u_demanded, acted) = demanded(law, view);
+    let (u, clamped) = law.safeguard.limit(u_demanded, view.own.v, view.own.omega);
+    (u, u_demanded, acted || clamped)
 }
 
 /// The whole command of robot i: torques τ_i = B̃⁻¹ (M̃ u_i + Ṽ(ω_i) v_p,i),
 /// (5-2), with u_i from [`acceleration`], and what the law demanded.
 pub fn command(law: &Law, view: &View) -> Command {
-    let (u_demanded, acted) = demanded(law, view);
-    let (u, clamped) = law.safeguard.limit(u_demanded, view.own.v, view.own.omega);
+    let (u, u_demanded, safeguarded) = limited(law, view);
     Command {
         tau: computed_torque(u, view.own.v, view.own.omega, &law.params),
         u_demanded,
-        safeguarded: acted || clamped,
+        safeguarded,
     }
 }
 

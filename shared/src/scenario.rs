@@ -477,7 +477,9 @@ impl Scenario {
                 return bad(k, format!("must be ≥ 0 and finite, got {v}"));
             }
         }
-        let safeguard = file.safeguard.resolve(file.step, g.gamma_v, g.gamma_omega)?;
+        let safeguard = file
+            .safeguard
+            .resolve(file.step, g.gamma_v, g.gamma_omega)?;
         positive!("processes.brake_time", file.processes.brake_time);
         positive!("guard.max_speed", file.guard.max_speed);
         positive!("guard.max_yaw_rate", file.guard.max_yaw_rate);

@@ -34,7 +34,6 @@ pub enum NeighbourKind {
     LostRobot(u32),
 }
 
-
 /// Every robot's neighbourhood at one step, stored flat.
 #[derive(Debug, Clone, Default)]
 pub struct Neighbourhoods {
@@ -260,7 +259,6 @@ impl World {
         let lost: Vec<usize> = (0..self.robots.len())
             .filter(|&l| self.active[l] && self.as_obstacle[l])
             .collect();
-        let r_b = sc.params.body_radius();
         for i in 0..self.robots.len() {
             if self.active[i] && !self.as_obstacle[i] {
                 let me = &self.robots[i];
@@ -283,11 +281,7 @@ impl World {
                     }
                 }
                 for &l in &lost {
-                    let disc = Obstacle {
-                        centre: self.robots[l].p(),
-                        radius: r_b,
-                    };
-                    let b = disc.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
+                    let b = lost_robot_beta(sc, self.robots[l].p(), me);
                     if dist(me.p(), b.p) < sc.r_s {
                         nb.bodies.push(b);
                         nb.kinds.push(NeighbourKind::LostRobot(l as u32));
@@ -304,7 +298,8 @@ impl World {
 
     /// How many of robot i's last neighbours act by repulsion only.
     pub fn repulsive(&self, i: usize) -> usize {
-        self.nb.repulsive(i, self.scenario.law.safeguard.repulsive_beta)
+        self.nb
+            .repulsive(i, self.scenario.law.safeguard.repulsive_beta)
     }
 
     /// What robot i sees at t_k (valid after [`World::sense`]).
@@ -422,6 +417,16 @@ impl World {
     }
 }
 
+/// The β-agent that robot `me` sees of a lost robot at `centre`: the robot
+/// seen by range only, an obstacle disc of radius r_b.
+fn lost_robot_beta(sc: &Scenario, centre: [f64; 2], me: &RobotState) -> Body {
+    let disc = Obstacle {
+        centre,
+        radius: sc.params.body_radius(),
+    };
+    disc.beta_agent(me, sc.params.d, sc.reading.beta_velocity)
+}
+
 /// `s + a k`, component by component (as [`flock::model::rk4_step_with`]).
 fn axpy(s: &RobotState, k: &RobotState, a: f64) -> RobotState {
     RobotState {
@@ -536,11 +541,9 @@ impl World {
                         NeighbourKind::Beta(k) => {
                             sc.obstacles[k as usize].beta_agent(me, d, sc.reading.beta_velocity)
                         }
-                        NeighbourKind::LostRobot(l) => Obstacle {
-                            centre: states[l as usize].p(),
-                            radius: sc.params.body_radius(),
+                        NeighbourKind::LostRobot(l) => {
+                            lost_robot_beta(sc, states[l as usize].p(), me)
                         }
-                        .beta_agent(me, d, sc.reading.beta_velocity),
                     });
                 }
                 let view = View {

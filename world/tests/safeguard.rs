@@ -141,7 +141,10 @@ fn a_lost_robot_is_seen_by_range_only_as_an_obstacle() {
     for i in (0..w.n()).filter(|&i| i != lost) {
         let kinds = w.neighbourhoods().kinds(i);
         assert!(!kinds.contains(&NeighbourKind::Robot(lost as u32)));
-        if let Some(k) = kinds.iter().position(|k| *k == NeighbourKind::LostRobot(lost as u32)) {
+        if let Some(k) = kinds
+            .iter()
+            .position(|k| *k == NeighbourKind::LostRobot(lost as u32))
+        {
             seen += 1;
             // the β-agent sits on the lost robot's disc, and only repels
             let b = w.neighbourhoods().bodies(i)[k];
@@ -201,6 +204,9 @@ fn bad_safeguard_values_are_refused_with_their_key() {
         assert!(m.contains(&format!("safeguard.{key}")), "{m}");
         assert!(m.contains("0 turns it off"), "{m}");
     }
-    let t = format!("{}\n[safeguard]\nbeta = \"sticky\"\n", text("thesis-ch5.toml"));
+    let t = format!(
+        "{}\n[safeguard]\nbeta = \"sticky\"\n",
+        text("thesis-ch5.toml")
+    );
     assert!(Scenario::from_str(&t, Path::new("x.toml")).is_err());
 }

@@ -334,7 +334,8 @@ pub fn in_process(scenario: &Path, out: &Path) -> world::observe::Summary {
 
 /// The in-process engine replaying what a multi-process run reports: the
 /// leader as its `leader.csv` logged it, and the torque of each robot held
-/// at each step its `events.csv` logs a deadline miss for.
+/// at each step its `events.csv` logs a deadline miss for (within the
+/// safeguard's limits, as the world holds it: `World::held_torque`).
 pub struct Replay {
     pub leader: Vec<flock::Body>,
     pub held: std::collections::BTreeSet<(u64, usize)>,
@@ -353,7 +354,7 @@ impl world::Controllers for Replay {
         world::InProcess.torques(w, torques)?;
         for (i, tau) in torques.iter_mut().enumerate() {
             if self.held.contains(&(w.k, i)) {
-                *tau = previous[i];
+                *tau = w.held_torque(i, previous[i]);
             }
         }
         Ok(())

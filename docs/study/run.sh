@@ -40,13 +40,14 @@ done
 $W sweep $S/thesis-ch7.toml --seeds 1..500 --set safeguard.beta=potential,repulsive \
     --set safeguard.consensus_step_gain=0,1 --out $O/ch7-alternatives --force $T
 
-# the look-ahead potential (off by default): what it does, and on held-out seeds
+# the look-ahead potential (on by default, on lone links): what it does, on
+# which links, and on held-out seeds
 for c in 5 6 7; do
     $W sweep $S/thesis-ch$c.toml --seeds 1..500 --set safeguard.lookahead_margin=0,0.001 \
-        --out $O/ch$c-lookahead --force $T
+        --set safeguard.lookahead_links=all,lone --out $O/ch$c-lookahead --force $T
 done
 $W sweep $S/thesis-ch7.toml --seeds 1001..1500 --set safeguard.lookahead_margin=0,0.001 \
-    --out $O/holdout-ch7-lookahead --force $T
+    --set safeguard.lookahead_links=all,lone --out $O/holdout-ch7-lookahead --force $T
 
 # the sweeps below study the thesis's law itself: without the safeguard
 NO_SG="--set safeguard.enabled=false"

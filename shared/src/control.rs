@@ -10,7 +10,7 @@ use crate::body::Body;
 use crate::model::{computed_torque, Torque};
 use crate::params::RobotParams;
 use crate::potential::Apf;
-pub use crate::safeguard::Safeguard;
+pub use crate::safeguard::{LookaheadLinks, Safeguard};
 use crate::sigma::sigma_norm;
 use serde::{Deserialize, Serialize};
 
@@ -128,8 +128,17 @@ fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
             grad
         } else if sg.lookahead_margin > 0.0 && j < links {
             let (grad, ahead) = lookahead_gradient(law, &me, nb, p_ij);
-            acted |= ahead;
-            grad
+            if ahead
+                && sg.lookahead_links == LookaheadLinks::Lone
+                && closes_a_triangle(law, &view.neighbours[..links], j)
+            {
+                // a link in a triangle may break without splitting the
+                // flock: the law as it is
+                law.apf.gradient(p_ij)
+            } else {
+                acted |= ahead;
+                grad
+            }
         } else {
             law.apf.gradient(p_ij)
         };
@@ -197,6 +206,18 @@ fn lookahead_gradient(law: &Law, me: &Body, nb: &Body, p_ij: [f64; 2]) -> ([f64;
     } else {
         (law.apf.gradient(p_ij), false)
     }
+}
+
+/// Whether the link to linked neighbour `j` closes a triangle robot i can
+/// see: another linked neighbour k lies within R_s (the potential's bound)
+/// of j ([`LookaheadLinks::Lone`]).
+fn closes_a_triangle(law: &Law, linked: &[Body], j: usize) -> bool {
+    let r = law.apf.bound_distance();
+    let pj = linked[j].p;
+    linked
+        .iter()
+        .enumerate()
+        .any(|(k, nb)| k != j && (nb.p[0] - pj[0]).hypot(nb.p[1] - pj[1]) < r)
 }
 
 /// Pseudo-acceleration u_i = v̇_p,i that robot i is driven with:
@@ -356,6 +377,64 @@ mod tests {
             p: [2.99999, 0.0],
             ..Default::default()
         }]
+    }
+
+    #[test]
+    fn the_look_ahead_acts_on_a_lone_link_and_leaves_a_link_in_a_triangle_alone() {
+        // R_s = 3: neighbour j 1 cm inside it, moving away at 2 m/s, so one
+        // held step (h = 10 ms) would take the pair 1 cm past R_s
+        let j = Body {
+            p: [2.99, 0.0],
+            v: 2.0,
+            ..Default::default()
+        };
+        // k: linked, at rest, within R_s of j (i, j, k is a triangle)
+        let k = Body {
+            p: [1.5, 0.2],
+            ..Default::default()
+        };
+        let with = |margin: f64, links: LookaheadLinks| {
+            let mut l = law();
+            l.safeguard.h = 0.01;
+            l.safeguard.lookahead_margin = margin;
+            l.safeguard.lookahead_links = links;
+            l
+        };
+        let u = |l: &Law, nbs: &[Body]| {
+            let v = View {
+                own: Body::default(),
+                neighbours: nbs,
+                leader_broadcast: None,
+                repulsive: 0,
+                links: nbs.len(),
+            };
+            (acceleration(l, &v), command(l, &v).safeguarded)
+        };
+        let plain = with(0.0, LookaheadLinks::All);
+        let (all, lone) = (
+            with(0.001, LookaheadLinks::All),
+            with(0.001, LookaheadLinks::Lone),
+        );
+        // alone with j: the link is lone, both modes pull by the barrier's
+        // value 1 mm inside R_s (harder than at t_k, towards j: +x)
+        let (u0, acted0) = u(&plain, &[j]);
+        let (ua, acted_a) = u(&all, &[j]);
+        assert!(!acted0 && acted_a);
+        assert!(ua[0] > u0[0], "{ua:?} against {u0:?}");
+        assert_eq!(u(&lone, &[j]), (ua, true));
+        // with k closing the triangle: `all` still acts, `lone` is the law
+        // as it is, to the bit
+        let (t0, _) = u(&plain, &[j, k]);
+        let (ta, acted_ta) = u(&all, &[j, k]);
+        assert!(acted_ta && ta != t0);
+        assert_eq!(u(&lone, &[j, k]), (t0, false));
+        // k beyond R_s of j: no triangle, `lone` acts again
+        let far_k = Body {
+            p: [-0.5, 0.0],
+            ..Default::default()
+        };
+        assert_eq!(u(&lone, &[j, far_k]), u(&all, &[j, far_k]));
+        assert!(u(&lone, &[j, far_k]).1);
     }
 
     #[test]

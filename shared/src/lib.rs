@@ -10,6 +10,7 @@ pub mod body;
 pub mod cli;
 pub mod control;
 pub mod grid;
+pub mod hold;
 pub mod ipc;
 pub mod leader;
 pub mod links;

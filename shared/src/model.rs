@@ -93,6 +93,22 @@ pub fn computed_torque(u: [f64; 2], v: f64, omega: f64, p: &RobotParams) -> Torq
     [r * (0.5 * w1 + w2 / l2), r * (0.5 * w1 - w2 / l2)]
 }
 
+/// The inverse of computed torque (5-2): the pseudo-acceleration
+/// u = M̃⁻¹ (B̃ τ − Ṽ(ω) v_p) that the torque `tau` gives a robot moving at
+/// (v, ω) under the exact model.
+pub fn acceleration_of_torque(tau: Torque, v: f64, omega: f64, p: &RobotParams) -> [f64; 2] {
+    let mm = p.mass_matrix();
+    let md = p.m * p.d;
+    let r = p.wheel_radius;
+    let l2 = 2.0 * p.half_axle;
+    let w1 = (tau[0] + tau[1]) / r;
+    let w2 = (tau[0] - tau[1]) * l2 / (2.0 * r);
+    [
+        (w1 + md * omega * omega) / mm[0],
+        (w2 - md * omega * v) / mm[1],
+    ]
+}
+
 /// The watchdog of a motor controller whose agent is gone: computed torque
 /// for `u = −[v, ω]/t_b`, which brings the robot to rest with time constant
 /// `t_b` \[s\].

@@ -13,13 +13,13 @@
 //! size and alignment (fields swapped) cannot go unnoticed either.
 
 use crate::body::Body;
-use crate::control::{Gains, Law, Safeguard};
+use crate::control::{Gains, Law, LookaheadLinks, Safeguard};
 use crate::params::RobotParams;
 use crate::potential::{Apf, Apf1Argument};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layouts below.
-pub const MESSAGE_VERSION: u32 = 2;
+pub const MESSAGE_VERSION: u32 = 3;
 
 /// Sender id of the world.
 pub const WORLD_ID: u32 = 0;
@@ -72,14 +72,15 @@ pub fn sleep_until_ns(t: u64) {
 /// The control law's parameters as plain data, so that an agent needs
 /// nothing but its id and the run name (and is restartable at any moment).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::WireLaw::v2")]
+#[type_name("flock::WireLaw::v3")]
 #[repr(C)]
 pub struct WireLaw {
     /// 1: APF-1 on the distance, 2: APF-1 on the σ-norm, 3: APF-2.
     pub apf_kind: u32,
     pub heading_wrap: u32,
     pub navigation_degree_factor: u32,
-    pub _pad: u32,
+    /// The look-ahead's links: 0 all, 1 lone.
+    pub lookahead_links: u32,
     /// APF-1: r, R, c, ε. APF-2: R_σ, ε, 0, 0.
     pub apf: [f64; 4],
     /// γ_φ, γ_v, γ_ω, γ_θ, γ_rt, γ_rn.
@@ -121,7 +122,10 @@ impl From<&Law> for WireLaw {
             apf_kind,
             heading_wrap: l.heading_wrap as u32,
             navigation_degree_factor: l.navigation_degree_factor as u32,
-            _pad: 0,
+            lookahead_links: match l.safeguard.lookahead_links {
+                LookaheadLinks::All => 0,
+                LookaheadLinks::Lone => 1,
+            },
             apf,
             gains: [
                 g.gamma_phi,
@@ -203,6 +207,11 @@ impl WireLaw {
                 max_velocity: self.max_velocity,
                 h: self.h,
                 lookahead_margin: self.lookahead_margin,
+                lookahead_links: match self.lookahead_links {
+                    0 => LookaheadLinks::All,
+                    1 => LookaheadLinks::Lone,
+                    _ => return None,
+                },
             },
         })
     }
@@ -211,7 +220,7 @@ impl WireLaw {
 /// Header of a neighbourhood message (world → agent i); the payload is the
 /// slice of `count` neighbour [`Body`]s, in the world's order.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::NeighbourhoodHeader::v2")]
+#[type_name("flock::NeighbourhoodHeader::v3")]
 #[repr(C)]
 pub struct NeighbourhoodHeader {
     pub step: u64,
@@ -243,7 +252,7 @@ pub struct NeighbourhoodHeader {
 
 /// Torque message (agent i → world) for one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::TorqueMsg::v2")]
+#[type_name("flock::TorqueMsg::v3")]
 #[repr(C)]
 pub struct TorqueMsg {
     /// The step whose neighbourhood this torque answers.
@@ -269,7 +278,7 @@ pub struct TorqueMsg {
 
 /// Request to the leader process (world → leader).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::LeaderRequest::v2")]
+#[type_name("flock::LeaderRequest::v3")]
 #[repr(C)]
 pub struct LeaderRequest {
     pub step: u64,
@@ -282,7 +291,7 @@ pub struct LeaderRequest {
 
 /// The leader's state for a step (leader → world).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::LeaderMsg::v2")]
+#[type_name("flock::LeaderMsg::v3")]
 #[repr(C)]
 pub struct LeaderMsg {
     pub step: u64,
@@ -297,7 +306,7 @@ pub struct LeaderMsg {
 /// A process that was refused tells the world so (agent → world), so that
 /// the refusal is counted and logged where the run is.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::RefusalMsg::v2")]
+#[type_name("flock::RefusalMsg::v3")]
 #[repr(C)]
 pub struct RefusalMsg {
     /// The robot id it claimed.
@@ -335,17 +344,17 @@ mod tests {
         };
     }
 
-    /// The layouts of message version 1, pinned. iceoryx2 refuses a peer
+    /// The layouts of the current message version, pinned. iceoryx2 refuses a peer
     /// whose type name, size or alignment differ, but not one whose fields
     /// moved within the same size: if this test fails, the layout changed,
     /// so bump [`MESSAGE_VERSION`] and every `::vN` type name, then pin the
     /// new layout here.
     #[test]
-    fn the_message_layouts_are_those_of_version_2() {
-        assert_eq!(MESSAGE_VERSION, 2);
+    fn the_message_layouts_are_those_of_version_3() {
+        assert_eq!(MESSAGE_VERSION, 3);
         let now = [
             layout!(Body; p, theta, v, omega),
-            layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, _pad, apf, gains, epsilon, params,
+            layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, lookahead_links, apf, gains, epsilon, params,
                 max_acceleration, max_degree, max_velocity, h, lookahead_margin),
             layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
                 leader_broadcast, has_leader_broadcast, repulsive, links, _pad, law),
@@ -357,7 +366,7 @@ mod tests {
         ];
         let pinned = [
             "Body(40/8): p@0 theta@16 v@24 omega@32",
-            "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 _pad@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
+            "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 lookahead_links@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
             "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 _pad@108 law@112",
             "TorqueMsg(80/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 _pad@76",
             "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",
@@ -401,6 +410,7 @@ mod tests {
                     max_velocity: [10.0, f64::INFINITY],
                     h: 0.01,
                     lookahead_margin: 0.001,
+                    lookahead_links: LookaheadLinks::Lone,
                 },
             };
             assert_eq!(WireLaw::from(&law).to_law().unwrap(), law);

@@ -37,6 +37,8 @@ pub struct Safeguard {
     /// cannot jump over the barrier at R_s within one sample. 0: off (the
     /// gradient at t_k).
     pub lookahead_margin: f64,
+    /// Which links the look-ahead acts on ([`LookaheadLinks`]).
+    pub lookahead_links: LookaheadLinks,
 }
 
 impl Safeguard {
@@ -48,6 +50,7 @@ impl Safeguard {
         max_velocity: [f64::INFINITY, f64::INFINITY],
         h: 0.0,
         lookahead_margin: 0.0,
+        lookahead_links: LookaheadLinks::All,
     };
 
     /// u clamped by the acceleration limit and the speed limits, for a robot
@@ -90,6 +93,20 @@ pub enum BetaAction {
     Potential,
 }
 
+/// Which links the look-ahead potential acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LookaheadLinks {
+    /// Every link of robot i moving towards R_s.
+    All,
+    /// **[default]** Only a link (i, j) that closes no triangle robot i can
+    /// see: no other linked neighbour k of i lies within R_s of j. Such a
+    /// link is the one whose break can split the flock; a link in a
+    /// triangle can break without C(t) dropping, and leaving it alone keeps
+    /// the law as it is there (docs/study.md, "The look-ahead").
+    Lone,
+}
+
 /// The `[safeguard]` table of a scenario file.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -119,6 +136,9 @@ pub struct SafeguardCfg {
     /// ([`Safeguard::lookahead_margin`]); 0 = off.
     #[serde(default = "default_lookahead_margin")]
     pub lookahead_margin: f64,
+    /// The links the look-ahead acts on: `lone` (default) or `all`.
+    #[serde(default = "default_lookahead_links")]
+    pub lookahead_links: LookaheadLinks,
 }
 
 fn yes() -> bool {
@@ -136,6 +156,9 @@ fn default_step_gain() -> f64 {
 fn default_lookahead_margin() -> f64 {
     DEFAULT_LOOKAHEAD_MARGIN
 }
+fn default_lookahead_links() -> LookaheadLinks {
+    LookaheadLinks::Lone
+}
 fn default_max_speed() -> f64 {
     DEFAULT_MAX_SPEED
 }
@@ -144,7 +167,7 @@ fn default_max_yaw_rate() -> f64 {
 }
 
 /// Default margin of the look-ahead potential \[m\] (docs/study.md); 0 = off.
-pub const DEFAULT_LOOKAHEAD_MARGIN: f64 = 0.0;
+pub const DEFAULT_LOOKAHEAD_MARGIN: f64 = 0.001;
 /// Default top speed \[m/s\]; 0 = none.
 pub const DEFAULT_MAX_SPEED: f64 = 10.0;
 /// Default top yaw rate \[rad/s\]; 0 = none.
@@ -165,6 +188,7 @@ impl Default for SafeguardCfg {
             max_speed: DEFAULT_MAX_SPEED,
             max_yaw_rate: DEFAULT_MAX_YAW_RATE,
             lookahead_margin: DEFAULT_LOOKAHEAD_MARGIN,
+            lookahead_links: LookaheadLinks::Lone,
         }
     }
 }
@@ -203,6 +227,7 @@ impl SafeguardCfg {
             max_velocity: [off(v_max), off(w_max)],
             h,
             lookahead_margin: margin,
+            lookahead_links: self.lookahead_links,
             repulsive_beta: self.beta == BetaAction::Repulsive,
             max_degree: if kappa == 0.0 || gamma == 0.0 {
                 f64::INFINITY

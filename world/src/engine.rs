@@ -177,6 +177,18 @@ impl World {
         }
     }
 
+    /// The torque held for robot i, whose last applied torque is `tau`,
+    /// when its fresh command missed the step: `tau`, limited by the
+    /// safeguard at the robot's present state ([`flock::hold`]).
+    pub fn held_torque(&self, i: usize, tau: Torque) -> Torque {
+        flock::hold::held_torque(
+            tau,
+            &self.robots[i],
+            &self.scenario.params,
+            &self.scenario.law.safeguard,
+        )
+    }
+
     pub fn n(&self) -> usize {
         self.robots.len()
     }

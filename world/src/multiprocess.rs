@@ -7,7 +7,8 @@
 //!   as the machine allows; same trajectory, bit for bit, as in-process;
 //! - realtime: a fixed period against absolute deadlines (no drift); a
 //!   torque that misses its step's deadline is not applied late, the robot
-//!   keeps its previous torque (zero-order hold) and the miss is counted.
+//!   keeps its previous torque (zero-order hold), limited by the safeguard
+//!   at its present state (`flock::hold`), and the miss is counted.
 
 mod liveness;
 
@@ -714,7 +715,8 @@ impl Controllers for MultiProcess {
                 let late = deadline.is_some_and(|d| t_recv > d);
                 if let (Some(answer), false, false) = (fresh, ag.answered, late) {
                     if w.active[ag.robot] {
-                        // a rejected answer leaves the previous torque in place
+                        // a rejected answer leaves the previous torque in
+                        // place, within the safeguard's limits
                         if let Some((tau, u, safeguarded)) = answer {
                             torques[ag.robot] = tau;
                             ag.controlled = true;
@@ -726,6 +728,8 @@ impl Controllers for MultiProcess {
                             if let Some(ts) = stamps {
                                 self.latency.exchange(a, ts);
                             }
+                        } else {
+                            torques[ag.robot] = w.held_torque(ag.robot, torques[ag.robot]);
                         }
                         ag.answered = true;
                         ag.consecutive_misses = 0;
@@ -761,7 +765,9 @@ impl Controllers for MultiProcess {
             if !w.active[i] || !alive || answered {
                 continue;
             }
-            // zero-order hold: the previous torque stays
+            // zero-order hold: the previous torque stays, within the
+            // safeguard's limits (flock::hold)
+            torques[i] = w.held_torque(i, torques[i]);
             let ag = &mut self.agents[a];
             ag.misses += 1;
             step_misses += 1;

@@ -53,6 +53,11 @@ fn the_shipped_thesis_runs_are_the_same_to_the_bit_with_and_without_the_safeguar
             on.law.safeguard.max_acceleration.is_finite(),
             "{name}: the safeguard is on by default"
         );
+        assert!(
+            on.law.safeguard.lookahead_margin > 0.0
+                && on.law.safeguard.lookahead_links == flock::control::LookaheadLinks::Lone,
+            "{name}: the look-ahead acts on lone links by default"
+        );
         let off = scenario(&format!("{}\n[safeguard]\nenabled = false\n", text(name)));
         assert!(off.law.safeguard.max_acceleration.is_infinite());
         let (a, b) = (trajectory(on), trajectory(off));
@@ -194,6 +199,7 @@ fn bad_safeguard_values_are_refused_with_their_key() {
         ("max_acceleration", "-1.0"),
         ("max_speed", "nan"),
         ("consensus_step_gain", "inf"),
+        ("lookahead_margin", "-0.001"),
     ] {
         let t = format!(
             "{}\n[safeguard]\n{key} = {value}\n",
@@ -209,4 +215,12 @@ fn bad_safeguard_values_are_refused_with_their_key() {
         text("thesis-ch5.toml")
     );
     assert!(Scenario::from_str(&t, Path::new("x.toml")).is_err());
+    let t = format!(
+        "{}\n[safeguard]\nlookahead_links = \"some\"\n",
+        text("thesis-ch5.toml")
+    );
+    let m = Scenario::from_str(&t, Path::new("x.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(m.contains("lookahead_links") || m.contains("lone"), "{m}");
 }

@@ -220,6 +220,30 @@ pub fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
     f()
 }
 
+/// Whether nothing holds the lock of output folder `out` (flock(2) of its
+/// `.lock`, taken and let go at once): no world writes it, and no write
+/// guard is still mending it. No lock file: nobody holds it.
+pub fn unlocked(out: &Path) -> bool {
+    let Ok(f) = std::fs::File::open(out.join(".lock")) else {
+        return true;
+    };
+    // SAFETY: flock on a descriptor we own (closed, so let go, on return).
+    let rc = unsafe {
+        libc::flock(
+            std::os::fd::AsRawFd::as_raw_fd(&f),
+            libc::LOCK_EX | libc::LOCK_NB,
+        )
+    };
+    rc == 0
+}
+
+/// Waits (at most `timeout`) until output folder `out` is [`unlocked`]:
+/// after a kill of its world, the write guard has mended the files and
+/// exited (so it is not left behind either). Whether it came free.
+pub fn wait_unlocked(out: &Path, timeout: Duration) -> bool {
+    wait_until(timeout, || unlocked(out))
+}
+
 /// Everything of run `run` still in iceoryx2 (after cleaning up what dead
 /// processes left, as a user's `world clean` would).
 pub fn leftovers(run: &str) -> Vec<String> {

@@ -174,6 +174,11 @@ fn kill_a_running_world(procs: &mut Procs, run: &str, dir: &Path) -> (PathBuf, i
     procs.kill("world", libc::SIGKILL);
     let stuck = procs.wait_all(Duration::from_secs(30));
     assert!(stuck.is_empty(), "still running: {stuck:?}");
+    // the write guard mends what the kill tore, then exits
+    assert!(
+        wait_unlocked(&out, Duration::from_secs(10)),
+        "the write guard did not exit"
+    );
     let k = all_end_at_the_summarys_step(&out, 10);
     assert_eq!(summary(&out)["completed"], false);
     assert!(k > 50, "{k}");

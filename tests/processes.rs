@@ -984,6 +984,8 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     .map(|m| m.len() > 50_000)
     .unwrap_or(false)));
     procs.kill("world", libc::SIGKILL);
+    // its write guard exits once it has mended the folder
+    assert!(wait_unlocked(&out, Duration::from_secs(30)));
     for id in 1..=9u32 {
         let st = procs
             .wait(&format!("agent-{id}"), Duration::from_secs(10))

@@ -1,7 +1,9 @@
 //! Nothing simulated is lost and misbehaving processes are survived
 //! (issue 7), with real world, agent and leader processes:
 //! - a world killed with SIGKILL mid-run leaves complete, parseable files
-//!   that hold every step up to the last one logged, and loses little;
+//!   that hold every step up to the last one logged, every one ending at
+//!   the step `summary.json` names — even when the kill lands between two
+//!   files' writes (the write guard mends that) — and loses little;
 //! - agents that send NaN torques or torques for a wrong step are logged
 //!   and survived, the robot keeps its previous torque and the others are
 //!   computed as if nothing happened;
@@ -90,6 +92,43 @@ fn consecutive_steps(path: &Path) -> u64 {
         assert_eq!(step_of(&r[0]), k as u64, "{}: {r:?}", path.display());
     }
     rows.len() as u64 - 1
+}
+
+/// After a kill of the world: waits (bounded) for its write guard to mend
+/// the folder and exit (the folder's lock comes free, so no guard is left
+/// behind), then checks that every file parses, that every per-step file
+/// (trajectory, metrics, leader, latency) ends at the same step, and that
+/// `summary.json` names it; returns it.
+fn mended(out: &Path, ids: &[u32]) -> u64 {
+    assert!(
+        wait_unlocked(out, Duration::from_secs(10)),
+        "{} stays locked: the write guard did not exit",
+        out.display()
+    );
+    every_csv_parses(out);
+    let k = whole_steps(out, ids);
+    let mut ends = vec![("trajectory.csv", k)];
+    for f in ["metrics.csv", "leader.csv"] {
+        if out.join(f).exists() {
+            ends.push((f, consecutive_steps(&out.join(f))));
+        }
+    }
+    if out.join("latency.csv").exists() {
+        let (_, rows) = csv_rows(&out.join("latency.csv"));
+        for (i, r) in rows.iter().enumerate() {
+            assert_eq!(r[0].parse::<usize>().unwrap(), i, "latency.csv: {r:?}");
+        }
+        ends.push(("latency.csv", rows.len() as u64 - 1));
+    }
+    let last = summary(out)["last_step"].as_u64();
+    for (f, e) in &ends {
+        assert_eq!(
+            Some(*e),
+            last,
+            "{f} ends at step {e}, summary.json says {last:?}: {ends:?}"
+        );
+    }
+    k
 }
 
 /// The last step an agent's trace holds (what the world sent it).
@@ -197,25 +236,23 @@ fn a_world_killed_mid_run_leaves_whole_parseable_files() {
         Duration::from_millis(150),
         &trace,
     );
-    // every file parses, whole rows; the summary is the last one written
-    // while the run went (it says the run did not complete)
+    // every file parses, whole rows, and ends at the step the summary
+    // names (the last one written while the run went: it says the run did
+    // not complete), once the write guard has mended what the kill tore
+    let ids: Vec<u32> = (1..=10).collect();
+    let k = mended(&out, &ids);
     let files = every_csv_parses(&out);
-    for f in ["events.csv", "leader.csv", "metrics.csv", "trajectory.csv"] {
+    for f in [
+        "events.csv",
+        "latency.csv",
+        "leader.csv",
+        "metrics.csv",
+        "trajectory.csv",
+    ] {
         assert!(files.iter().any(|n| n == f), "{f} missing: {files:?}");
     }
-    let s = summary(&out);
-    assert_eq!(s["completed"], false);
-    let ids: Vec<u32> = (1..=10).collect();
-    let k = whole_steps(&out, &ids);
+    assert_eq!(summary(&out)["completed"], false);
     eprintln!("lockstep: logged steps 0…{k}, the world had sent step {sent}");
-    let km = consecutive_steps(&out.join("metrics.csv"));
-    let kl = consecutive_steps(&out.join("leader.csv"));
-    // the files are written out together at step boundaries
-    assert_eq!(
-        km, k,
-        "metrics.csv ends at step {km}, trajectory.csv at {k}"
-    );
-    assert_eq!(kl, k, "leader.csv ends at step {kl}, trajectory.csv at {k}");
     // little is lost: a block (64 KiB ≈ 70 steps here) or 100 ms of steps
     assert!(
         k <= sent && sent - k <= 300,
@@ -257,11 +294,9 @@ fn a_killed_realtime_world_loses_about_100_ms_at_most() {
         Duration::from_millis(350),
         &trace,
     );
-    every_csv_parses(&out);
     let ids: Vec<u32> = (1..=10).collect();
-    let k = whole_steps(&out, &ids);
+    let k = mended(&out, &ids);
     eprintln!("realtime: logged steps 0…{k}, the world had sent step {sent}");
-    assert_eq!(consecutive_steps(&out.join("metrics.csv")), k);
     assert!(
         k <= sent && sent - k <= 25,
         "logged up to step {k}, the world had sent step {sent}: more than ~100 ms lost"
@@ -269,6 +304,87 @@ fn a_killed_realtime_world_loses_about_100_ms_at_most() {
     drop(procs);
     remove_dead_world_record(&run, Some(world_pid));
     assert_clean(&run);
+}
+
+/// Runs a world in-process into `out` with the test hook that makes it
+/// SIGKILL itself between the first two files of its third group write
+/// (`extra`: more options); waits for it and for the folder's lock to come
+/// free; returns what the world (and its guard) said on stderr.
+fn killed_mid_write(scen: &Path, out: &Path, extra: &[&str]) -> String {
+    let mut c = std::process::Command::new(&bins().world);
+    c.arg("run")
+        .arg(scen)
+        .args(["--quiet", "--test-kill-mid-write", "3"])
+        .args(extra)
+        .arg("--out")
+        .arg(out)
+        .stderr(std::process::Stdio::piped());
+    let mut procs = Procs::default();
+    procs.spawn("world", &mut c);
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world kills itself");
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&st),
+        Some(libc::SIGKILL),
+        "{st:?}"
+    );
+    assert!(
+        wait_unlocked(out, Duration::from_secs(10)),
+        "the write guard did not exit"
+    );
+    // (the guard, which shares the world's stderr, has exited: this ends)
+    let mut err = String::new();
+    use std::io::Read;
+    procs
+        .get("world")
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    err
+}
+
+#[test]
+fn a_kill_between_two_files_of_one_write_is_mended_by_the_write_guard() {
+    let _g = serial();
+    let dir = TempDir::new("midwrite");
+    let scen = with_duration("thesis-ch7.toml", 600.0, dir.path());
+    let ids: Vec<u32> = (1..=10).collect();
+    // without the guard, the kill tears the write: trajectory.csv (written
+    // first) is a write ahead of metrics.csv and leader.csv, and of the
+    // summary — what failed in CI once
+    let bare = dir.path().join("bare");
+    killed_mid_write(&scen, &bare, &["--test-no-guard"]);
+    let kt = whole_steps(&bare, &ids);
+    let km = consecutive_steps(&bare.join("metrics.csv"));
+    assert!(kt > km, "trajectory.csv ends at {kt}, metrics.csv at {km}");
+    assert_eq!(summary(&bare)["last_step"], km);
+    // with it (the default), the guard cuts trajectory.csv back: every file
+    // ends at the step summary.json names
+    let out = dir.path().join("out");
+    let err = killed_mid_write(&scen, &out, &[]);
+    assert!(err.contains("cut back"), "{err}");
+    let k = mended(&out, &ids);
+    assert_eq!(summary(&out)["completed"], false);
+    eprintln!("without the guard: steps 0…{kt} and 0…{km}; with it: 0…{k} everywhere");
+    // the folder is free for the next world at once
+    let next = std::process::Command::new(&bins().world)
+        .arg("run")
+        .arg(scenario("thesis-ch5.toml"))
+        .args(["--quiet", "--force", "--out"])
+        .arg(&out)
+        .stdin(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    assert!(
+        next.status.success(),
+        "{}",
+        String::from_utf8_lossy(&next.stderr)
+    );
+    assert_eq!(summary(&out)["completed"], true);
+    assert!(unlocked(&out) && !out.join(".lock").exists());
 }
 
 /// The in-process engine with robot `index`'s torque held from step `from`

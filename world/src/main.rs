@@ -102,6 +102,13 @@ enum Cmd {
         #[arg(long)]
         all: bool,
     },
+    /// The write guard of a run (started by `world run`, not by hand): see
+    /// `world::output::guard`.
+    #[command(hide = true)]
+    Guard {
+        /// The run's output folder.
+        dir: PathBuf,
+    },
     /// Run a scenario over many seeds and parameter values (in-process, in
     /// parallel) and write runs.csv and the success rates (rates.csv).
     #[command(args_override_self = true)]
@@ -110,6 +117,7 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+
     // past RLIMIT_FSIZE a write fails (EFBIG), like on a full disk, instead
     // of killing the world with SIGXFSZ
     // SAFETY: ignoring a signal at start-up, before any thread exists.
@@ -277,6 +285,7 @@ fn real_main(cli: Cli) -> Result<i32> {
             }
         }
         Cmd::Sweep(a) => world::sweep::cli(a),
+        Cmd::Guard { dir } => Ok(output::guard::main(&dir)),
         Cmd::Clean { run: None, .. } => {
             let done = flock::ipc::cleanup::clean_dead_runs();
             for d in &done {

@@ -19,6 +19,17 @@
 //! - every file of a run is written out together ([`WriteGroup`]), and
 //!   `summary.json` after them (atomically: renamed into place), saying
 //!   the step they all end at (`last_step`);
+//! - a kill can still land between two files' writes of one group, or
+//!   between them and the summary (on a loaded machine the world is
+//!   preempted between the calls and the signal is delivered when it runs
+//!   again): nothing in the dying process can prevent that, so the run's
+//!   write guard ([`guard`], a child process holding the folder's lock) is
+//!   told `begin` (every file's length) before each group write and `end`
+//!   (the summary to publish) after it, and when the world dies it cuts a
+//!   torn group back to the `begin` lengths, or writes the `end` summary:
+//!   whenever the world is killed, every file ends at the step
+//!   `summary.json` names (once the guard has exited: the folder's lock
+//!   says so);
 //! - a failed write (a full disk) names the file and cuts every file back
 //!   to the last step they were all written at: the run stops there.
 
@@ -33,7 +44,9 @@ mod block;
 pub mod compact;
 mod export;
 pub mod folder;
+pub mod guard;
 pub mod space;
+mod summary;
 
 pub use block::{csv_out, csv_out_headed, BlockFile, CsvOut, WriteError, WriteGroup, COMMIT_EVERY};
 pub use export::{export_csv, ExportError, Exported};
@@ -187,19 +200,6 @@ pub struct RunOutput {
     reserve: folder::Reserve,
 }
 
-/// `summary.json`: the run's summary, the step every file ends at, and
-/// what stopped the writing if anything did.
-#[derive(Serialize)]
-struct SummaryFile<'a> {
-    #[serde(flatten)]
-    summary: &'a Summary,
-    /// The last step logged: every file of the run ends at it (none before
-    /// step 0 is logged).
-    last_step: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    write_error: Option<&'a str>,
-}
-
 impl RunOutput {
     pub fn create(dir: &Path, world: &World, opts: LogOptions) -> Result<Self> {
         let sc = &world.scenario;
@@ -273,6 +273,30 @@ impl RunOutput {
             failed: None,
             reserve,
         })
+    }
+
+    /// Starts the run's write guard ([`guard`]): `exe` is the world
+    /// binary, `lock` the folder's lock, which the guard holds too until
+    /// it exits. A guard that cannot start is warned about; the run goes
+    /// on without it.
+    pub fn start_guard(&mut self, exe: &Path, lock: &folder::FolderLock) {
+        match lock
+            .share()
+            .and_then(|l| guard::Guard::spawn(exe, &self.dir, l))
+        {
+            Ok(g) => self.group.guard(g),
+            Err(e) => eprintln!(
+                "warning: cannot start the write guard of {} ({e}): a kill of the world may leave its files one write apart",
+                self.dir.display()
+            ),
+        }
+    }
+
+    /// Test hook (`world run --test-kill-mid-write`): the world kills
+    /// itself with SIGKILL between the first two files of its n-th group
+    /// write, as a kill on a loaded machine can.
+    pub fn kill_mid_write(&mut self, n: u64) {
+        self.group.kill_mid_write(n);
     }
 
     /// Adds a file another part writes in whole steps (`latency.csv`): from
@@ -439,8 +463,11 @@ impl RunOutput {
         }
         // the summary is staged before the files are written and renamed
         // into place right after them: a kill between the two (one rename
-        // call) leaves it one write behind
-        let staged = stage_summary(&self.dir, summary, None).inspect_err(|e| {
+        // call) leaves it one write behind, which the guard mends
+        let text = summary::text(&self.dir, summary, None).inspect_err(|e| {
+            self.failed = Some(e.to_string());
+        })?;
+        let staged = summary::stage(&self.dir, &text).inspect_err(|e| {
             self.failed = Some(e.to_string());
         });
         let wrote = self.group.commit(due).inspect_err(|e| {
@@ -455,7 +482,8 @@ impl RunOutput {
         // (the files hold this step whether or not its summary can be
         // written: the failure's summary will say it)
         self.written = Some(summary.clone());
-        publish_summary(&self.dir, &staged?).inspect_err(|e| {
+        self.group.end(text.as_bytes());
+        summary::publish(&self.dir, &staged?).inspect_err(|e| {
             self.failed = Some(e.to_string());
         })
     }
@@ -471,56 +499,31 @@ impl RunOutput {
     pub fn finish(&mut self, summary: &Summary) -> Result<()> {
         let r = self.commit(summary, true);
         self.reserve.release();
-        let Some(err) = self.failed.clone() else {
-            return r.map_err(Into::into);
+        let done = match self.failed.clone() {
+            None => r.map_err(Into::into),
+            Some(err) => self.failure_summary(summary, &err),
         };
+        // the run's files are final: the guard has nothing to mend
+        self.group.done();
+        done
+    }
+
+    /// Writes the summary of a run whose writing failed with `err`.
+    fn failure_summary(&mut self, summary: &Summary, err: &str) -> Result<()> {
         let mut s = self.written.clone().unwrap_or_else(|| summary.clone());
         s.completed = false;
         s.wall_seconds = summary.wall_seconds;
         s.processes.clone_from(&summary.processes);
-        write_summary_file(&self.dir, &s, Some(&err))?;
+        let text = summary::text(&self.dir, &s, Some(err))?;
+        self.group.end(text.as_bytes());
+        summary::write(&self.dir, &text)?;
         Ok(())
     }
 }
 
 /// Writes `summary.json` (atomically: a temporary file renamed into place).
 pub fn write_summary(dir: &Path, summary: &Summary) -> Result<()> {
-    Ok(write_summary_file(dir, summary, None)?)
-}
-
-fn write_summary_file(
-    dir: &Path,
-    summary: &Summary,
-    error: Option<&str>,
-) -> Result<(), WriteError> {
-    publish_summary(dir, &stage_summary(dir, summary, error)?)
-}
-
-/// Writes `summary.json`'s next text into a temporary file.
-fn stage_summary(
-    dir: &Path,
-    summary: &Summary,
-    error: Option<&str>,
-) -> Result<PathBuf, WriteError> {
-    let tmp = dir.join(".summary.json.tmp");
-    let file = SummaryFile {
-        summary,
-        last_step: summary.steps_logged.checked_sub(1),
-        write_error: error,
-    };
-    let err = |source| WriteError {
-        path: tmp.clone(),
-        source,
-    };
-    let text = serde_json::to_string_pretty(&file).map_err(|e| err(std::io::Error::other(e)))?;
-    std::fs::write(&tmp, text + "\n").map_err(err)?;
-    Ok(tmp)
-}
-
-/// Renames the staged summary into place.
-fn publish_summary(dir: &Path, tmp: &Path) -> Result<(), WriteError> {
-    let path = dir.join("summary.json");
-    std::fs::rename(tmp, &path).map_err(|source| WriteError { path, source })
+    Ok(summary::write(dir, &summary::text(dir, summary, None)?)?)
 }
 
 #[cfg(test)]

@@ -85,6 +85,13 @@ pub struct RunArgs {
     /// realtime (20 steps at 10 ms), 1 in lockstep (one 1 s answer timeout).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     unresponsive_after: Option<u64>,
+    /// Test hook: SIGKILL the world between the first two files of its
+    /// n-th group write (what a kill on a loaded machine can do).
+    #[arg(long, hide = true, value_parser = clap::value_parser!(u64).range(1..))]
+    test_kill_mid_write: Option<u64>,
+    /// Test hook: run without the write guard (to show what it mends).
+    #[arg(long, hide = true)]
+    test_no_guard: bool,
 }
 
 /// The progress bar, fed with the live agents and misses of a multi-process run.
@@ -254,6 +261,15 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
         every: a.log_every,
     };
     let mut out = output::RunOutput::create(&a.out, &world, opts)?;
+    if !a.test_no_guard {
+        match output::guard::own_exe() {
+            Ok(exe) => out.start_guard(&exe, &lock),
+            Err(e) => eprintln!("warning: no write guard: cannot find the world binary: {e}"),
+        }
+    }
+    if let Some(n) = a.test_kill_mid_write {
+        out.kill_mid_write(n);
+    }
     let mut live = None;
     let (mut ctl, mode): (Box<dyn run::Controllers>, &str) = match a.mode {
         None => (Box::new(run::InProcess), "in-process"),

@@ -1,7 +1,8 @@
 //! Files written in whole steps, in blocks (see the notes of
 //! [`crate::output`]), and the group that writes every file of a run at the
-//! same step boundary.
+//! same step boundary, telling the run's write guard.
 
+use super::guard::Guard;
 use anyhow::Result;
 use serde::Serialize;
 use std::fs::File;
@@ -181,10 +182,17 @@ impl BlockFile {
 }
 
 /// The files of one run, written out together at step boundaries, so that
-/// after a kill, or a failed write, every file ends at the same step.
+/// after a kill, or a failed write, every file ends at the same step (a
+/// kill between two files' writes is mended by the run's [`Guard`]).
 #[derive(Default)]
 pub struct WriteGroup {
     files: Vec<BlockFile>,
+    /// The run's write guard, told of every group write.
+    guard: Option<Guard>,
+    /// Group writes so far.
+    writes: u64,
+    /// Test hook: the group write to die in the middle of.
+    kill_at: Option<u64>,
 }
 
 impl WriteGroup {
@@ -195,30 +203,68 @@ impl WriteGroup {
             g.grouped = true;
             g.settled = g.pos;
         }
+        watch(&mut self.guard, &f);
         self.files.push(f);
+    }
+
+    /// Hands the group's files to `guard`, which is told of every group
+    /// write from now on.
+    pub fn guard(&mut self, guard: Guard) {
+        self.guard = Some(guard);
+        for f in &self.files {
+            watch(&mut self.guard, f);
+        }
+    }
+
+    /// Test hook: SIGKILL between the first two files of the `n`-th write.
+    pub fn kill_mid_write(&mut self, n: u64) {
+        self.kill_at = Some(n);
     }
 
     /// At a step boundary (every file holds whole steps up to the same one):
     /// writes every file out when any is due, or `force`. Returns whether
     /// it wrote. On a failed write every file is cut back to the last step
     /// they were all written at, and the error names the file.
-    pub fn commit(&self, force: bool) -> Result<bool, WriteError> {
+    pub fn commit(&mut self, force: bool) -> Result<bool, WriteError> {
         for f in &self.files {
             f.mark();
         }
         if !(force || self.files.iter().any(BlockFile::due)) {
             return Ok(false);
         }
-        for f in &self.files {
+        let lens: Vec<u64> = self
+            .files
+            .iter()
+            .map(|f| f.inner.borrow().settled)
+            .collect();
+        tell(&mut self.guard, |g| g.begin(&lens));
+        self.writes += 1;
+        for (i, f) in self.files.iter().enumerate() {
             if let Err(e) = f.write_out() {
                 self.roll_back();
                 return Err(e);
+            }
+            if i == 0 && self.kill_at == Some(self.writes) {
+                // SAFETY: raise(3) on this process (the test hook).
+                unsafe { libc::raise(libc::SIGKILL) };
             }
         }
         for f in &self.files {
             f.settle();
         }
         Ok(true)
+    }
+
+    /// After a group write (or with nothing to write): `summary` is the
+    /// `summary.json` about to be published, which the files agree with.
+    pub fn end(&mut self, summary: &[u8]) {
+        tell(&mut self.guard, |g| g.end(summary));
+    }
+
+    /// The run's files are final: the guard exits doing nothing.
+    pub fn done(&mut self) {
+        tell(&mut self.guard, Guard::done);
+        self.guard = None;
     }
 
     /// Whether any file is due ([`BlockFile::due`]).
@@ -239,6 +285,26 @@ impl WriteGroup {
             }
         }
     }
+}
+
+/// Tells the guard what `what` sends; a guard that is gone (EPIPE) is
+/// warned about once and the run goes on without it.
+fn tell(guard: &mut Option<Guard>, what: impl FnOnce(&mut Guard) -> io::Result<()>) {
+    if let Some(g) = guard {
+        if let Err(e) = what(g) {
+            eprintln!(
+                "warning: the write guard (pid {}) is gone ({e}): a kill of the world may now leave its files one write apart",
+                g.pid()
+            );
+            *guard = None;
+        }
+    }
+}
+
+/// Tells the guard of a file of the group.
+fn watch(guard: &mut Option<Guard>, f: &BlockFile) {
+    let g = f.inner.borrow();
+    tell(guard, |guard| guard.watch(&g.path, &g.file));
 }
 
 /// How the bytes `buf`, about to be appended at file offset `pos`, are cut

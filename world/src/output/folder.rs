@@ -4,17 +4,24 @@
 //! `--force`) comes before any file is created or removed.
 //!
 //! The lock is released when the world exits, however it exits (the kernel
-//! drops a dead process's flock): a `.lock` file left by a killed world is
-//! stale and taken over.
+//! drops a dead process's flock) — and its write guard
+//! ([`super::guard`]), which holds the same lock, has exited too: a
+//! `.lock` file left by a killed world is stale and taken over, once the
+//! guard has mended the files (a world waits up to 2 s for that).
 
 use super::{FIGURES_DIR, RUN_FILES};
 use std::fs::File;
 use std::io::{self, Read, Seek, Write};
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
 
 /// The lock file of an output folder.
 pub const LOCK_FILE: &str = ".lock";
+
+/// How long a world waits for the lock of a folder whose world is dead (its
+/// write guard holds the lock while it mends the files: microseconds).
+const GUARD_WAIT: Duration = Duration::from_secs(2);
 
 /// Space kept in the output folder while a run goes (`.reserve`), given
 /// back when a write fails so that `summary.json` can still be written on
@@ -37,6 +44,12 @@ pub enum FolderError {
         pid: u32,
         run: Option<String>,
     },
+    #[error(
+        "output folder {} is still locked, though its world (pid {pid}) is dead: its write guard is mending the files, or another process holds {}/.lock; try again",
+        dir.display(),
+        dir.display()
+    )]
+    HeldAfterDeath { dir: PathBuf, pid: u32 },
     #[error("output folder {} is not empty; choose another or pass --force to overwrite", .0.display())]
     NotEmpty(PathBuf),
     #[error("{what}: {err}")]
@@ -95,27 +108,34 @@ impl FolderLock {
                 path: path.clone(),
                 created,
             };
-            // SAFETY: flock on a descriptor we own.
-            let rc = unsafe {
-                libc::flock(
-                    std::os::fd::AsRawFd::as_raw_fd(&lock.file),
-                    libc::LOCK_EX | libc::LOCK_NB,
-                )
-            };
-            if rc != 0 {
-                let err = io::Error::last_os_error();
+            if let Err(err) = lock.try_lock() {
                 let (pid, run) = lock.holder();
                 if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
                     lock.created = false;
-                    return Err(FolderError::Locked {
-                        dir: dir.to_owned(),
-                        pid: pid.unwrap_or(0),
-                        run,
-                    });
-                }
-                // no flock here (some network file systems): the pid decides
-                if let Some(p) =
-                    pid.filter(|&p| p != std::process::id() && flock::ipc::registry::pid_alive(p))
+                    // its world is dead: the lock is its write guard's,
+                    // which lets go once the folder is mended
+                    let dead = pid.filter(|&p| !flock::ipc::registry::pid_alive(p));
+                    match dead {
+                        Some(_) if lock.wait_for_lock(GUARD_WAIT) => {}
+                        Some(pid) => {
+                            return Err(FolderError::HeldAfterDeath {
+                                dir: dir.to_owned(),
+                                pid,
+                            })
+                        }
+                        None => {
+                            return Err(FolderError::Locked {
+                                dir: dir.to_owned(),
+                                pid: pid.unwrap_or(0),
+                                run,
+                            })
+                        }
+                    }
+                } else if let Some(p) =
+                    // no flock here (some network file systems): the pid decides
+                    pid.filter(|&p| {
+                        p != std::process::id() && flock::ipc::registry::pid_alive(p)
+                    })
                 {
                     lock.created = false;
                     return Err(FolderError::Locked {
@@ -138,6 +158,41 @@ impl FolderLock {
             dir,
             "the lock file of output folder {} keeps changing",
         )(io::Error::other("giving up")))
+    }
+
+    /// flock(2) without waiting.
+    fn try_lock(&self) -> io::Result<()> {
+        // SAFETY: flock on a descriptor we own.
+        let rc = unsafe {
+            libc::flock(
+                std::os::fd::AsRawFd::as_raw_fd(&self.file),
+                libc::LOCK_EX | libc::LOCK_NB,
+            )
+        };
+        if rc == 0 {
+            Ok(())
+        } else {
+            Err(io::Error::last_os_error())
+        }
+    }
+
+    /// Tries for the lock for up to `wait`; whether it was taken.
+    fn wait_for_lock(&self, wait: Duration) -> bool {
+        let end = Instant::now() + wait;
+        loop {
+            match self.try_lock() {
+                Ok(()) => return true,
+                Err(_) if Instant::now() >= end => return false,
+                Err(_) => std::thread::sleep(Duration::from_millis(10)),
+            }
+        }
+    }
+
+    /// Another descriptor of the same lock (flock(2) locks belong to the
+    /// open file description): the folder stays locked while it is open,
+    /// in this process or in one it is handed to (the write guard).
+    pub fn share(&self) -> io::Result<File> {
+        self.file.try_clone()
     }
 
     /// The pid and run name written in the lock file.
@@ -341,5 +396,48 @@ mod tests {
         std::fs::write(&f, "").unwrap();
         assert!(matches!(claim(&f, true), Err(FolderError::NotAFolder(_))));
         std::fs::remove_file(f).ok();
+    }
+
+    /// Holds the lock of `dir` on another open file description, stamped
+    /// with a dead pid: what a killed world's write guard does.
+    fn held_by_a_guard(dir: &Path) -> File {
+        std::fs::create_dir_all(dir).unwrap();
+        let f = File::options()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(true)
+            .open(dir.join(LOCK_FILE))
+            .unwrap();
+        (&f).write_all(b"999999999\nkilled\n").unwrap();
+        // SAFETY: flock on a descriptor we own.
+        let rc = unsafe { libc::flock(std::os::fd::AsRawFd::as_raw_fd(&f), libc::LOCK_EX) };
+        assert_eq!(rc, 0);
+        f
+    }
+
+    #[test]
+    fn a_folder_held_after_its_world_died_is_waited_for() {
+        let d = tmp("guarded");
+        // the guard lets go soon: the claim waits for it
+        let g = held_by_a_guard(&d);
+        let t = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(300));
+            drop(g);
+        });
+        let l = claim(&d, true).unwrap();
+        t.join().unwrap();
+        drop(l);
+        // it does not: refused after the wait, saying why
+        let g = held_by_a_guard(&d);
+        let t = Instant::now();
+        match claim(&d, true).unwrap_err() {
+            FolderError::HeldAfterDeath { pid, .. } => assert_eq!(pid, 999_999_999),
+            e => panic!("{e}"),
+        }
+        assert!(t.elapsed() >= GUARD_WAIT);
+        assert!(d.join(LOCK_FILE).exists(), "the refusal removed the lock");
+        drop(g);
+        std::fs::remove_dir_all(&d).ok();
     }
 }

@@ -13,7 +13,9 @@ pub mod output;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod scene;
 pub mod sweep;
+pub mod view;
 
 pub use engine::World;
 pub use run::{run, Controllers, InProcess};

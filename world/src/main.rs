@@ -41,6 +41,17 @@ enum Cmd {
     Export {
         /// The run's output folder.
         dir: PathBuf,
+        /// Write <dir>/run.mcap (Foxglove) from the run's files instead.
+        #[arg(long)]
+        mcap: bool,
+    },
+    /// Replay a finished run in the browser (play/pause, speed, seek).
+    View {
+        /// The run's output folder.
+        dir: PathBuf,
+        /// Where to serve the page (default 127.0.0.1 and a free port).
+        #[arg(long, default_value = world::view::DEFAULT_ADDR, value_parser = world::view::parse_addr)]
+        addr: std::net::SocketAddr,
     },
     /// Print what a scenario holds: its run name, robot ids, leader (for scripts).
     Info {
@@ -124,6 +135,47 @@ fn main() {
     std::process::exit(code);
 }
 
+/// `world export <dir> --mcap`.
+fn export_mcap(dir: &std::path::Path) -> Result<i32> {
+    match output::mcap_out::export_mcap(dir) {
+        Ok(x) => {
+            let [scene, _, metrics, events] = x.messages;
+            println!(
+                "wrote {} ({scene} scenes, {metrics} metrics, {events} events)",
+                x.path.display()
+            );
+            Ok(exit::OK)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            Ok(if e.is_bad_input() {
+                exit::BAD_INPUT
+            } else {
+                exit::OTHER
+            })
+        }
+    }
+}
+
+/// `world view <dir>`: serves the replay until Ctrl-C.
+fn view(dir: &std::path::Path, addr: std::net::SocketAddr) -> Result<i32> {
+    flock::ipc::signal::install();
+    let announce = |a| {
+        eprintln!(
+            "world: replay of {} at http://{a}/ (Ctrl-C to stop)",
+            dir.display()
+        )
+    };
+    match world::view::replay(dir, addr, announce, &flock::ipc::signal::requested) {
+        Ok(()) => Ok(exit::OK),
+        Err(e @ world::view::ViewError::Read(_)) => {
+            eprintln!("error: {e}");
+            Ok(exit::BAD_INPUT)
+        }
+        Err(e) => Err(e.into()),
+    }
+}
+
 fn real_main(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::Run(a) => run_cmd(a),
@@ -135,7 +187,9 @@ fn real_main(cli: Cli) -> Result<i32> {
             println!("wrote {}", out.display());
             Ok(0)
         }
-        Cmd::Export { dir } => match output::export_csv(&dir) {
+        Cmd::Export { dir, mcap: true } => export_mcap(&dir),
+        Cmd::View { dir, addr } => view(&dir, addr),
+        Cmd::Export { dir, mcap: false } => match output::export_csv(&dir) {
             Ok(x) => {
                 println!("wrote {} ({} steps)", x.path.display(), x.steps);
                 Ok(match x.shortfall() {

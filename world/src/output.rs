@@ -33,6 +33,7 @@ mod block;
 pub mod compact;
 mod export;
 pub mod folder;
+pub mod mcap_out;
 pub mod space;
 
 pub use block::{csv_out, csv_out_headed, BlockFile, CsvOut, WriteError, WriteGroup, COMMIT_EVERY};
@@ -49,6 +50,9 @@ pub enum TrajectoryFormat {
     /// `trajectory.zst`, f32 columns in zstd frames (`world export` makes
     /// the CSV): the smallest, at 7 significant digits.
     Compact,
+    /// `run.mcap` (Foxglove): the scene, the robots' states, the metrics
+    /// and the events; `metrics.csv` and `events.csv` as always.
+    Mcap,
 }
 
 /// One row of `trajectory.csv`: the state at t_k and the torque computed from it.
@@ -110,6 +114,7 @@ enum Trajectory {
     Csv(Box<CsvOut>),
     Bin(BlockFile),
     Compact(Box<compact::CompactOut>),
+    Mcap(Option<Box<mcap_out::McapRun>>),
 }
 
 /// Decimals that print every multiple of `step` exactly (0.01 → 2).
@@ -147,6 +152,7 @@ pub const RUN_FILES: &[&str] = &[
     "trajectory.csv",
     "trajectory.bin",
     compact::COMPACT_FILE,
+    mcap_out::MCAP_FILE,
     "leader.csv",
     "metrics.csv",
     "events.csv",
@@ -248,6 +254,9 @@ impl RunOutput {
                 group.join(c.block_file());
                 Trajectory::Compact(Box::new(c))
             }
+            TrajectoryFormat::Mcap => {
+                Trajectory::Mcap(Some(Box::new(mcap_out::McapRun::create(dir, sc)?)))
+            }
         };
         let leader = match sc.leader {
             Some(_) => {
@@ -290,7 +299,9 @@ impl RunOutput {
         self.tbuf.clear();
         write!(self.tbuf, "{:.*}", self.decimals, w.t()).ok();
         let t = self.tbuf.as_str();
-        if w.k.is_multiple_of(self.opts.every) {
+        if let Trajectory::Mcap(Some(x)) = &mut self.traj {
+            x.step(w, torques, m, w.k.is_multiple_of(self.opts.every))?;
+        } else if w.k.is_multiple_of(self.opts.every) {
             match &mut self.traj {
                 Trajectory::Csv(c) => {
                     // i indexes the robots, their activity, ids and torques
@@ -335,6 +346,7 @@ impl RunOutput {
                     let rec = BinStep { k: w.k, rows };
                     bincode::serde::encode_into_std_write(&rec, f, bincode::config::standard())?;
                 }
+                Trajectory::Mcap(_) => {}
                 Trajectory::Compact(c) => {
                     c.step(
                         w.k,
@@ -383,6 +395,9 @@ impl RunOutput {
         if let Some(c) = &mut self.events {
             c.serialize(e)?;
         }
+        if let Trajectory::Mcap(Some(x)) = &mut self.traj {
+            x.event(e)?;
+        }
         Ok(())
     }
 
@@ -394,8 +409,8 @@ impl RunOutput {
         match &mut self.traj {
             Trajectory::Csv(c) => c.end_step()?,
             Trajectory::Bin(f) => f.mark(),
-            // marked when its frame is written
-            Trajectory::Compact(_) => {}
+            // marked when its frame is written; the MCAP is no block file
+            Trajectory::Compact(_) | Trajectory::Mcap(_) => {}
         }
         if let Some(l) = &mut self.leader {
             l.end_step()?;
@@ -469,10 +484,15 @@ impl RunOutput {
     /// summary is the one of the last step every file holds, marked not
     /// completed, with the error (room for it was kept).
     pub fn finish(&mut self, summary: &Summary) -> Result<()> {
-        let r = self.commit(summary, true);
+        let mut r = self.commit(summary, true).map_err(anyhow::Error::from);
+        if let Trajectory::Mcap(m) = &mut self.traj {
+            if let Some(Err(e)) = m.take().map(|m| m.finish()) {
+                r = r.and(Err(e.into()));
+            }
+        }
         self.reserve.release();
         let Some(err) = self.failed.clone() else {
-            return r.map_err(Into::into);
+            return r;
         };
         let mut s = self.written.clone().unwrap_or_else(|| summary.clone());
         s.completed = false;

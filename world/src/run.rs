@@ -96,6 +96,9 @@ impl Controllers for InProcess {
 /// What a caller sees of a run in progress.
 pub trait Progress {
     fn step(&mut self, _w: &World) {}
+    /// Step k as logged: its metrics and the events of the step (the live
+    /// view). Called after sensing, before [`Progress::step`].
+    fn observed(&mut self, _w: &World, _m: &crate::observe::StepMetrics, _events: &[Event]) {}
 }
 
 impl Progress for () {}
@@ -153,9 +156,10 @@ pub fn run(
             let sensing = t_a.elapsed();
             ctl.torques(&mut world, &mut torques)?;
             let t_c = Instant::now();
-            for e in ctl.events() {
+            let events = ctl.events();
+            for e in &events {
                 *obs.summary.events.entry(e.kind.clone()).or_default() += 1;
-                out.event(&e)?;
+                out.event(e)?;
             }
             if let Some(d) = world.check_torques(&torques) {
                 obs.diverged(d);
@@ -164,6 +168,7 @@ pub fn run(
             let m = obs.observe(&world);
             obs.commands(&world, &torques);
             out.step(&world, &torques, &m)?;
+            progress.observed(&world, &m, &events);
             progress.step(&world);
             if world.finished() {
                 ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;

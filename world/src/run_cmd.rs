@@ -85,15 +85,31 @@ pub struct RunArgs {
     /// realtime (20 steps at 10 ms), 1 in lockstep (one 1 s answer timeout).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     unresponsive_after: Option<u64>,
+    /// Serve a live view of the run in the browser at ADDR (default
+    /// 127.0.0.1 and a free port; the address is printed at start).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = world::view::DEFAULT_ADDR, value_parser = world::view::parse_addr)]
+    view: Option<std::net::SocketAddr>,
 }
 
 /// The progress bar, fed with the live agents and misses of a multi-process run.
 struct LiveBar {
     bar: world::progress::Bar,
     live: Option<multiprocess::Live>,
+    view: Option<world::view::LiveFeed>,
 }
 
 impl run::Progress for LiveBar {
+    fn observed(
+        &mut self,
+        w: &World,
+        m: &world::observe::StepMetrics,
+        events: &[world::observe::Event],
+    ) {
+        if let Some(v) = &mut self.view {
+            v.observed(w, m, events);
+        }
+    }
+
     fn step(&mut self, w: &World) {
         if let Some(l) = &self.live {
             use std::sync::atomic::Ordering::Relaxed;
@@ -254,6 +270,7 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
         every: a.log_every,
     };
     let mut out = output::RunOutput::create(&a.out, &world, opts)?;
+    let view = start_view(a.view, &world.scenario)?;
     let mut live = None;
     let (mut ctl, mode): (Box<dyn run::Controllers>, &str) = match a.mode {
         None => (Box::new(run::InProcess), "in-process"),
@@ -314,6 +331,7 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
     let mut bar = LiveBar {
         bar: world::progress::Bar::new(a.quiet),
         live,
+        view,
     };
     let outcome = run::run(
         world,
@@ -362,6 +380,18 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
         130 if a.mode.is_some() => 0,
         c => c,
     })
+}
+
+/// `--view`: the live view's server, its address printed (even with
+/// --quiet: it was asked for).
+fn start_view(
+    addr: Option<std::net::SocketAddr>,
+    sc: &flock::Scenario,
+) -> Result<Option<world::view::LiveFeed>> {
+    let Some(addr) = addr else { return Ok(None) };
+    let v = world::view::LiveFeed::start(addr, sc)?;
+    eprintln!("world: live view at http://{}/", v.addr());
+    Ok(Some(v))
 }
 
 /// Releases the run name on every way out of `world run`.

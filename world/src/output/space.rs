@@ -18,6 +18,10 @@ const COMPACT_ROW: u64 = 24;
 const METRICS_ROW: u64 = 240;
 /// `leader.csv` (about 55 measured).
 const LEADER_ROW: u64 = 80;
+/// `run.mcap`: a robot of a scene and of `/robots` (about 1.1 kB of
+/// JSON, zstd-compressed to about a fifth; the measured ch. 7 run writes
+/// 175 bytes per robot-step, its metrics included).
+const MCAP_ROW: u64 = 250;
 /// `latency.csv` of a multi-process run (about 150).
 const LATENCY_ROW: u64 = 170;
 
@@ -45,6 +49,7 @@ pub fn estimate(sc: &Scenario, format: TrajectoryFormat, every: u64, multi: bool
         TrajectoryFormat::Csv => CSV_ROW,
         TrajectoryFormat::Bincode => BIN_ROW,
         TrajectoryFormat::Compact => COMPACT_ROW,
+        TrajectoryFormat::Mcap => MCAP_ROW,
     };
     let mut per_step = METRICS_ROW;
     if sc.leader.is_some() {

@@ -31,11 +31,12 @@ const ACTIVE_RGB: [i64; 3] = [40, 120, 181];
 /// Starts `cmd` with stderr piped and waits for the `http://…/` it prints.
 fn spawn_announcing(procs: &mut Procs, label: &str, cmd: &mut Command) -> String {
     procs.spawn(label, cmd.stderr(Stdio::piped()));
+    let tag = label.to_string();
     let err = procs.get(label).stderr.take().expect("stderr");
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         for line in BufReader::new(err).lines().map_while(Result::ok) {
-            eprintln!("[{label}] {line}", label = "world");
+            eprintln!("[{tag}] {line}");
             if let Some(i) = line.find("http://") {
                 let _ = tx.send(
                     line[i..]
@@ -63,7 +64,7 @@ const READ_BACK: &str = r#"(() => {
   return s;
 })()"#;
 
-fn robot<'a>(state: &'a Value, id: u64) -> Option<&'a Value> {
+fn robot(state: &Value, id: u64) -> Option<&Value> {
     state["robots"]
         .as_array()?
         .iter()

@@ -216,3 +216,78 @@ fn stream(s: &mut TcpStream, hub: &Hub) -> std::io::Result<()> {
     }
     s.write_all(b"event: end\ndata: {}\n\n")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::RobotView;
+    use std::io::BufReader;
+    use std::time::Instant;
+
+    /// A frame of about 1,000 robots (~100 kB of JSON).
+    fn big_frame(k: u64) -> Frame {
+        let robots = (0..1000)
+            .map(|i| RobotView {
+                id: i,
+                x: i as f64 * 0.123456789,
+                y: k as f64 * 0.987654321,
+                theta: 0.5,
+                v: 1.0,
+                omega: 0.0,
+                tau: None,
+                status: Default::default(),
+            })
+            .collect();
+        Frame {
+            k,
+            robots,
+            ..Default::default()
+        }
+    }
+
+    fn get_live(addr: SocketAddr) -> TcpStream {
+        let mut s = TcpStream::connect(addr).unwrap();
+        s.write_all(b"GET /live HTTP/1.1\r\nHost: x\r\n\r\n")
+            .unwrap();
+        s
+    }
+
+    #[test]
+    fn a_client_that_never_reads_is_dropped_and_publishing_never_waits() {
+        let content = Content {
+            info: "{}".into(),
+            replay: None,
+        };
+        let server = Server::start("127.0.0.1:0".parse().unwrap(), content).unwrap();
+        let stalled = get_live(server.addr);
+        let mut reader = BufReader::new(get_live(server.addr));
+        let end = Instant::now() + Duration::from_secs(60);
+        // publish tens of megabytes while the stalled client holds its
+        // connection: every publish returns (the test would hang if not),
+        // and the server closes the stalled stream within WRITE_TIMEOUT of
+        // its buffers filling
+        let mut k = 0;
+        let mut got = String::new();
+        while server.hub.clients() > 1 || k < 300 {
+            assert!(Instant::now() < end, "the stalled client was never dropped");
+            k += 1;
+            server.hub.publish(big_frame(k));
+            // the reading client keeps up
+            got.clear();
+            let _ = reader
+                .get_mut()
+                .set_read_timeout(Some(Duration::from_secs(10)));
+            while !got.starts_with("data: ") {
+                got.clear();
+                assert!(std::io::BufRead::read_line(&mut reader, &mut got).unwrap() > 0);
+            }
+        }
+        assert_eq!(
+            server.hub.clients(),
+            1,
+            "the reading client is still served"
+        );
+        assert!(got.contains("\"robots\""));
+        drop(stalled);
+    }
+}

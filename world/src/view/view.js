@@ -217,7 +217,10 @@ function liveFrame(f) {
 
 function showIndex(i) {
   const fs = S.frames;
-  S.idx = Math.max(0, Math.min(fs.length - 1, i));
+  const to = Math.max(0, Math.min(fs.length - 1, i));
+  // a jump (the slider, a seek) puts the view on the flock at once
+  if (Math.abs(to - S.idx) > 1) S.view = null;
+  S.idx = to;
   const f = fs[S.idx];
   S.simT = f.t;
   $('seek').value = S.idx;

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The cost of the live view to a realtime flock: N agents (default 100) for
 # S seconds (default 10), R times (default 2) each without and with --view,
-# alternating; with the view, a headless Chromium draws the page and a
-# second client connects to the live stream and never reads (a stalled
-# browser). Prints the deadline-miss rates side by side.
+# in turn: without --view; with it and a client of the live stream that
+# never reads (a stalled browser); with it, that client, and a headless
+# Chromium drawing the page on the same 2 cores. Prints the deadline-miss
+# rates side by side.
 #
 #   scripts/view-bench.sh [N] [S] [R]
 #
@@ -33,7 +34,7 @@ rate() {
 # a client that asks for the live stream and never reads, once the world serves
 stalled_client() {
     for _ in $(seq 100); do
-        if exec 7<>"/dev/tcp/127.0.0.1/$PORT" 2>/dev/null; then
+        if { exec 7<>"/dev/tcp/127.0.0.1/$PORT"; } 2>/dev/null; then
             printf 'GET /live HTTP/1.1\r\nHost: x\r\n\r\n' >&7
             sleep "$((S + 30))"
             return
@@ -42,12 +43,14 @@ stalled_client() {
     done
 }
 
-run_one() { # <out> [world options]
-    local out="$1"
-    shift
+run_one() { # <out> <browser: yes/no> [world options]
+    local out="$1" browser="$2"
+    shift 2
     if [ $# -gt 0 ]; then
         stalled_client &
         local stall=$!
+    fi
+    if [ "$browser" = yes ]; then
         (sleep 3; exec chromium --headless=new --no-sandbox --disable-gpu --disable-dev-shm-usage \
             --no-first-run --user-data-dir="$WORK/chromium" --remote-debugging-port=0 \
             "http://127.0.0.1:$PORT/" >/dev/null 2>&1) &
@@ -55,9 +58,10 @@ run_one() { # <out> [world options]
     fi
     FLOCK_PROFILE="${FLOCK_PROFILE:-release}" "$ROOT/scripts/spawn.sh" "$WORK/flock.toml" \
         --mode realtime --out "$out" --run "vb-$$" -- --quiet "$@" >/dev/null 2>"$out.log"
-    if [ $# -gt 0 ]; then
-        kill "$CHROME_PID" "$stall" 2>/dev/null
-        wait "$CHROME_PID" "$stall" 2>/dev/null
+    [ $# -gt 0 ] && { kill "$stall" 2>/dev/null; wait "$stall" 2>/dev/null; }
+    if [ -n "$CHROME_PID" ]; then
+        kill "$CHROME_PID" 2>/dev/null
+        wait "$CHROME_PID" 2>/dev/null
         CHROME_PID=""
     fi
     printf '%s\n' "$(rate "$out")"
@@ -65,10 +69,11 @@ run_one() { # <out> [world options]
 
 echo "realtime flock of $N agents, $S s, $(nproc) cores; deadline-miss rate (% of agent-steps)"
 echo
-echo "| round | without --view | with --view (Chromium + a stalled client) |"
-echo "|---:|---:|---:|"
+echo "| round | without --view | --view, a stalled client | --view, Chromium on this machine + a stalled client |"
+echo "|---:|---:|---:|---:|"
 for r in $(seq "$R"); do
-    a=$(run_one "$WORK/plain-$r")
-    b=$(run_one "$WORK/view-$r" --view "127.0.0.1:$PORT")
-    echo "| $r | $a % | $b % |"
+    a=$(run_one "$WORK/plain-$r" no)
+    b=$(run_one "$WORK/stall-$r" no --view "127.0.0.1:$PORT")
+    c=$(run_one "$WORK/view-$r" yes --view "127.0.0.1:$PORT")
+    echo "| $r | $a % | $b % | $c % |"
 done

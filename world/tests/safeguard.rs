@@ -224,3 +224,80 @@ fn bad_safeguard_values_are_refused_with_their_key() {
         .to_string();
     assert!(m.contains("lookahead_links") || m.contains("lone"), "{m}");
 }
+
+/// The law's torques, but from step `from` to `to` every robot's torque is
+/// held (an agent starved by a busy machine), either as it is or limited as
+/// the world holds it (`World::held_torque`).
+struct Starved {
+    from: u64,
+    to: u64,
+    limited: bool,
+}
+
+impl Controllers for Starved {
+    fn begin_step(&mut self, w: &mut World) -> anyhow::Result<Option<flock::Body>> {
+        InProcess.begin_step(w)
+    }
+    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> anyhow::Result<()> {
+        if w.k < self.from || w.k > self.to {
+            return InProcess.torques(w, torques);
+        }
+        if self.limited {
+            for (i, tau) in torques.iter_mut().enumerate() {
+                *tau = w.held_torque(i, *tau);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The largest |ω| of any robot over the first `steps` steps, or the
+/// divergence that stopped the run.
+fn top_yaw_rate(sc: Scenario, ctl: &mut Starved, steps: u64) -> Result<f64, String> {
+    let mut w = World::new(sc);
+    let mut torques: Vec<Torque> = vec![[0.0, 0.0]; w.n()];
+    let mut top = 0.0f64;
+    for _ in 0..steps {
+        if let Some(l) = ctl.begin_step(&mut w).unwrap() {
+            w.set_leader(l);
+        }
+        w.sense(|_, _, _| {});
+        ctl.torques(&mut w, &mut torques).unwrap();
+        w.integrate(&torques).map_err(|e| format!("{e:?}"))?;
+        top = w.robots.iter().fold(top, |m, r| m.max(r.omega.abs()));
+    }
+    Ok(top)
+}
+
+#[test]
+fn a_torque_held_over_missed_steps_never_takes_a_robot_past_its_top_yaw_rate() {
+    // the start of ch. 5, where the law demands most (over 1000 m/s²), with
+    // every agent starved for 8 steps after its first answer: the raw hold
+    // spins robots far past the safeguard's 30 rad/s; the world's hold stops
+    // them there
+    let sc = || scenario(&text("thesis-ch5.toml"));
+    let raw = top_yaw_rate(
+        sc(),
+        &mut Starved {
+            from: 1,
+            to: 8,
+            limited: false,
+        },
+        40,
+    );
+    let held = top_yaw_rate(
+        sc(),
+        &mut Starved {
+            from: 1,
+            to: 8,
+            limited: true,
+        },
+        40,
+    )
+    .expect("the world's hold does not diverge");
+    eprintln!("top |ω|: raw hold {raw:?}, the world's hold {held}");
+    assert!(raw.as_ref().map_or(true, |&w| w > 40.0), "{raw:?}");
+    // (within a step the exact model's coupling terms move u a little, as
+    // they do for the law's own limits)
+    assert!(held <= 31.5, "{held}");
+}

@@ -312,7 +312,10 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
     // run's own count), the held torques are a different experiment
     let miss_rate = s["processes"]["deadline_miss_rate"].as_f64().unwrap();
     if miss_rate > 0.01 {
-        eprintln!("{:.1} % of the torques missed: consensus not asserted", 100.0 * miss_rate);
+        eprintln!(
+            "{:.1} % of the torques missed: consensus not asserted",
+            100.0 * miss_rate
+        );
         assert_clean(&run);
         return;
     }

@@ -181,6 +181,9 @@ impl Drop for RegistryGuard {
 /// every torque until it does.
 const LATE_WINDOW: Duration = Duration::from_millis(2);
 
+/// The longest single wait for torques.
+const WAIT_SLICE: Duration = Duration::from_millis(10);
+
 /// The node listing behind a full liveness check costs milliseconds: at
 /// most this often.
 const FULL_CHECK_EVERY: Duration = Duration::from_millis(200);
@@ -633,22 +636,21 @@ impl Controllers for MultiProcess {
                 break;
             }
             let now = monotonic_ns();
-            let mut wait = match deadline {
-                Some(d) => {
-                    if now >= d {
-                        break;
-                    }
-                    Duration::from_nanos(d - now).min(Duration::from_millis(10))
-                }
-                None => Duration::from_millis(10),
-            };
+            if deadline.is_some_and(|d| now >= d) {
+                break;
+            }
+            // at most a slice at a time (lockstep looks at its stall check),
+            // never past the deadline: ppoll, not a jiffy-counted timeout
+            let mut until = now + WAIT_SLICE.as_nanos() as u64;
+            until = until.min(deadline.unwrap_or(u64::MAX));
             if next < order.len() {
                 // wake up when a place in the window frees by time
                 for t in expiry.into_iter().chain(all_at) {
-                    wait = wait.min(Duration::from_nanos(t.saturating_sub(now)));
+                    until = until.min(t.max(now));
                 }
             }
-            self.ports.wait_ready(wait, |id| signalled.push(id))?;
+            self.ports
+                .wait_ready_until(until, |id| signalled.push(id))?;
             let stalled = last_progress.elapsed() > self.opts.stall_check;
             if stalled {
                 // an event may have been merged away: look at everyone pending

@@ -29,6 +29,7 @@ pub mod config;
 pub mod ports;
 pub mod registry;
 pub mod signal;
+pub mod wait;
 
 pub use config::{node, run_config, RunName, ICEORYX2_VERSION};
 
@@ -63,6 +64,11 @@ pub enum IpcError {
     Interrupted,
     #[error("run registry: {0}")]
     Registry(String),
+    #[error("{what}: {source}")]
+    Os {
+        what: String,
+        source: std::io::Error,
+    },
 }
 
 /// Wraps an iceoryx2 error with what was being done.

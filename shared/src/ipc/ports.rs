@@ -387,6 +387,13 @@ impl WorldPorts {
         wait_events(&self.ready_listener, timeout, &mut f, "waiting for torques")
     }
 
+    /// Waits for ready events until CLOCK_MONOTONIC reaches `deadline_ns`
+    /// (no later: see [`super::wait`]); calls `f(sender id)` for each.
+    pub fn wait_ready_until(&self, deadline_ns: u64, f: impl FnMut(usize)) -> Result<(), IpcError> {
+        super::wait::wait_until(&self.ready_listener, deadline_ns, f, "waiting for torques")
+            .map(|_| ())
+    }
+
     /// Takes whatever is pending without waiting.
     pub fn poll_ready(&self, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
         self.ready_listener
@@ -440,20 +447,7 @@ impl WorldPorts {
     }
 }
 
-/// `timed_wait` on a listener, where a signal (EINTR) is just an early
-/// return: the processes check their stop flag after every wait.
-pub fn wait_events(
-    listener: &Listener<ipc::Service>,
-    timeout: Duration,
-    mut f: impl FnMut(usize),
-    what: &str,
-) -> Result<(), IpcError> {
-    match listener.timed_wait(|a| f(a.id.as_value()), timeout) {
-        Ok(_) => Ok(()),
-        Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(()),
-        Err(e) => Err(iox(what)(e)),
-    }
-}
+pub use super::wait::wait_events;
 
 /// Opens a service that the world creates, waiting while it does not exist
 /// yet; refuses at once a service of another message layout.

@@ -6,6 +6,7 @@
 //! flockbench realtime [--n 10,50,100,200] [--seconds 10] [--window all,4]
 //! flockbench floor    [--seconds 10] [--json FILE]
 //! flockbench report   <latency.json> <floor.json>
+//! flockbench losses   [--kills 24] [--every 0.75] [--restart-after 0.3]
 //! ```
 //! Release builds only make sense (`cargo build --release`); the agent
 //! binary must sit next to this one.
@@ -24,6 +25,8 @@ use world::latency::{Hist, Stats};
 use world::multiprocess::{self, LostPolicy, MultiProcess, Timing};
 use world::output::{LogOptions, RunOutput, TrajectoryFormat};
 use world::{engine::World, run, InProcess};
+
+mod losses;
 
 #[derive(Parser)]
 #[command(
@@ -85,6 +88,9 @@ enum Cmd {
     },
     /// Compare a run's latency.json with a floor.json (scripts/latency.sh).
     Report { latency: PathBuf, floor: PathBuf },
+    /// Realtime ch. 7 with agents killed one at a time: how many other
+    /// agents missed the deadline of the step at and right after each loss.
+    Losses(losses::LossArgs),
     /// The echo side of the ping-pong (started by `floor`).
     #[command(hide = true)]
     Echo { run: String },
@@ -119,6 +125,7 @@ fn main() -> Result<()> {
             Ok(())
         }
         Cmd::Report { latency, floor } => report(&latency, &floor),
+        Cmd::Losses(a) => losses::losses(&a),
         Cmd::Echo { run } => echo(&run),
     }
 }

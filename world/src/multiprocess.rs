@@ -153,6 +153,8 @@ pub struct MultiProcess {
     last_full_check: Instant,
     /// A background clean-up of dead nodes' shared memory.
     cleaner: Option<std::thread::JoinHandle<Vec<String>>>,
+    /// The dead nodes of a finished listing, not yet looked at.
+    dead_nodes: Option<Vec<String>>,
     startup: Duration,
     steps: u64,
     latency: LatencyRecorder,
@@ -306,6 +308,7 @@ impl MultiProcess {
             refused_claims: 0,
             last_full_check: Instant::now(),
             cleaner: None,
+            dead_nodes: None,
             startup: t.elapsed(),
             steps: 0,
             live: Live {
@@ -505,11 +508,8 @@ impl Controllers for MultiProcess {
         } else {
             self.step_start_ns = monotonic_ns();
         }
-        if self.cleaner.as_ref().is_some_and(|h| h.is_finished()) {
-            if let Some(h) = self.cleaner.take() {
-                let _ = h.join();
-            }
-        }
+        // what a background listing found (a process that never told its pid)
+        self.take_listing(w);
         self.take_back(w)?;
         let mut refused = Vec::new();
         self.ports.drain_refusals(|r| refused.push(r))?;

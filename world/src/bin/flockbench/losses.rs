@@ -74,7 +74,7 @@ pub fn losses(a: &LossArgs) -> Result<()> {
     let ev = read_events(&out.join("events.csv"))?;
     let late = start_lateness(&out.join("latency.csv"))?;
     let found = analyse(&ev, &late, &sc.ids);
-    print_report(a, &sc, killed, &found, &ev, wall.elapsed());
+    print_report(a, &sc, killed, &found, &ev, &late, wall.elapsed());
     if a.keep {
         println!("run folder: {}", out.display());
     } else {
@@ -299,6 +299,7 @@ fn print_report(
     kills: usize,
     found: &[Loss],
     ev: &Events,
+    late: &BTreeMap<u64, f64>,
     wall: Duration,
 ) {
     println!(
@@ -326,19 +327,35 @@ fn print_report(
             .count()
     };
     let sum = |f: fn(&Loss) -> usize| found.iter().map(f).sum::<usize>();
-    let steps = ev.iter().map(|e| e.0).max().unwrap_or(0) + 1;
     let misses = ev.iter().filter(|e| e.1 == "deadline_miss").count();
     println!(
         "{} losses logged; every other agent missed step L+1 after {} of them, step L after {}; \
-         other agents' misses: {} at L, {} at L+1 (of {} each); \
-         run: {misses} misses in {steps} steps, {:.1} s",
+         other agents' misses: {} at L, {} at L+1 (of {} each); run: {misses} misses in {} steps, {:.1} s",
         found.len(),
         all_missed(|l| l.missed_after),
         all_missed(|l| l.missed_at),
         sum(|l| l.missed_at),
         sum(|l| l.missed_after),
         sum(|l| l.others),
+        late.len(),
         wall.as_secs_f64()
+    );
+    // the machine's own lateness, for comparison: steps that started more
+    // than 1 ms late, after a loss and elsewhere
+    let after: BTreeSet<u64> = found.iter().map(|l| l.step + 1).collect();
+    let over = |ks: &mut dyn Iterator<Item = &f64>| {
+        let v: Vec<_> = ks.collect();
+        let n = v.iter().filter(|&&&ms| ms > 1.0).count();
+        format!(
+            "{n} of {} ({:.1} %)",
+            v.len(),
+            100.0 * n as f64 / v.len().max(1) as f64
+        )
+    };
+    println!(
+        "steps starting > 1 ms late: {} after a loss, {} elsewhere",
+        over(&mut late.iter().filter(|e| after.contains(e.0)).map(|e| e.1)),
+        over(&mut late.iter().filter(|e| !after.contains(e.0)).map(|e| e.1)),
     );
 }
 

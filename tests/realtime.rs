@@ -428,6 +428,7 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
         "{}",
         s["events"]
     );
+    loss_costs_the_next_step_nothing(&out, &ev);
     // every simulated step is in the trajectory exactly once, for every robot
     let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
     let mut count = std::collections::BTreeMap::<(u64, u32), u32>::new();
@@ -461,6 +462,49 @@ fn chaos_twenty_kills_and_restarts_in_thirty_seconds() {
         "processes of the run are still alive"
     );
     assert_clean(&run);
+}
+
+/// Handling a loss costs the other agents nothing (issue 13, item 6): the
+/// step after each `agent_lost` starts on time about as often as any other
+/// step of the run. (When the world's wait for the dead agent overshot the
+/// deadline, every step after a loss started 3–9 ms late, and after some
+/// of them every other agent missed; a busy machine makes some steps late
+/// anywhere, hence the comparison with the run's other steps.)
+fn loss_costs_the_next_step_nothing(out: &std::path::Path, ev: &[(u64, String, String, String)]) {
+    let after: std::collections::BTreeSet<u64> = ev
+        .iter()
+        .filter(|e| e.1 == "agent_lost")
+        .map(|e| e.0 + 1)
+        .collect();
+    let mut rd = csv::Reader::from_path(out.join("latency.csv")).unwrap();
+    let hdr = rd.headers().unwrap().clone();
+    let col = hdr.iter().position(|h| h == "start_late_us").unwrap();
+    let (mut late_after, mut late_elsewhere, mut elsewhere) = (0, 0, 0);
+    for r in rd.records() {
+        let r = r.unwrap();
+        let k: u64 = r[0].parse().unwrap();
+        let late = r[col].parse::<f64>().unwrap() > 1000.0;
+        if after.contains(&k) {
+            late_after += late as usize;
+        } else {
+            elsewhere += 1;
+            late_elsewhere += late as usize;
+        }
+    }
+    let share_elsewhere = late_elsewhere as f64 / elsewhere.max(1) as f64;
+    eprintln!(
+        "steps starting > 1 ms late: {late_after} of {} after a loss, {late_elsewhere} of {elsewhere} elsewhere",
+        after.len()
+    );
+    if after.len() >= 5 && share_elsewhere < 0.25 {
+        assert!(
+            late_after * 2 <= after.len(),
+            "{late_after} of the {} steps after a loss started over 1 ms late \
+             ({:.1} % of the other steps did)",
+            after.len(),
+            100.0 * share_elsewhere
+        );
+    }
 }
 
 /// A torque that misses its step's deadline is not applied late: the robot

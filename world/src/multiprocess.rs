@@ -154,6 +154,8 @@ pub struct MultiProcess {
     last_full_check: Instant,
     /// A background clean-up of dead nodes' shared memory.
     cleaner: Option<std::thread::JoinHandle<Vec<String>>>,
+    /// The dead nodes of a finished listing, not yet looked at.
+    dead_nodes: Option<Vec<String>>,
     startup: Duration,
     steps: u64,
     latency: LatencyRecorder,
@@ -181,6 +183,9 @@ impl Drop for RegistryGuard {
 /// this long to answer, so that the world catches up instead of missing
 /// every torque until it does.
 const LATE_WINDOW: Duration = Duration::from_millis(2);
+
+/// The longest single wait for torques.
+const WAIT_SLICE: Duration = Duration::from_millis(10);
 
 /// The node listing behind a full liveness check costs milliseconds: at
 /// most this often.
@@ -304,6 +309,7 @@ impl MultiProcess {
             refused_claims: 0,
             last_full_check: Instant::now(),
             cleaner: None,
+            dead_nodes: None,
             startup: t.elapsed(),
             steps: 0,
             live: Live {
@@ -503,11 +509,8 @@ impl Controllers for MultiProcess {
         } else {
             self.step_start_ns = monotonic_ns();
         }
-        if self.cleaner.as_ref().is_some_and(|h| h.is_finished()) {
-            if let Some(h) = self.cleaner.take() {
-                let _ = h.join();
-            }
-        }
+        // what a background listing found (a process that never told its pid)
+        self.take_listing(w);
         self.take_back(w)?;
         let mut refused = Vec::new();
         self.ports.drain_refusals(|r| refused.push(r))?;
@@ -634,22 +637,21 @@ impl Controllers for MultiProcess {
                 break;
             }
             let now = monotonic_ns();
-            let mut wait = match deadline {
-                Some(d) => {
-                    if now >= d {
-                        break;
-                    }
-                    Duration::from_nanos(d - now).min(Duration::from_millis(10))
-                }
-                None => Duration::from_millis(10),
-            };
+            if deadline.is_some_and(|d| now >= d) {
+                break;
+            }
+            // at most a slice at a time (lockstep looks at its stall check),
+            // never past the deadline: ppoll, not a jiffy-counted timeout
+            let mut until = now + WAIT_SLICE.as_nanos() as u64;
+            until = until.min(deadline.unwrap_or(u64::MAX));
             if next < order.len() {
                 // wake up when a place in the window frees by time
                 for t in expiry.into_iter().chain(all_at) {
-                    wait = wait.min(Duration::from_nanos(t.saturating_sub(now)));
+                    until = until.min(t.max(now));
                 }
             }
-            self.ports.wait_ready(wait, |id| signalled.push(id))?;
+            self.ports
+                .wait_ready_until(until, |id| signalled.push(id))?;
             let stalled = last_progress.elapsed() > self.opts.stall_check;
             if stalled {
                 // an event may have been merged away: look at everyone pending

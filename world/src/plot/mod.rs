@@ -21,10 +21,13 @@
 //! Text is drawn with a font embedded in the library ([`font`]), so PNGs
 //! need no system font.
 
+mod chart;
 mod data;
 mod figures;
 pub mod font;
 pub mod geom;
+mod legend;
+mod style;
 
 pub use data::{Latency, Metrics, Pose, Series, Snapshot, Trajectory};
 
@@ -259,6 +262,7 @@ pub fn plot_run_report(dir: &Path, opts: &PlotOptions) -> Result<Plotted, PlotEr
     })
 }
 
+/// Reads everything the figures may draw from the run in `dir`.
 fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
     // the scenario first: a bad scenario file should not wait for a long read
     let scenario_path = match &opts.scenario {
@@ -277,37 +281,7 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
         serde_json::Map::new()
     };
 
-    let traj_path = dir.join("trajectory.csv");
-    if !traj_path.exists() {
-        let bin = [crate::output::compact::COMPACT_FILE, "trajectory.bin"]
-            .iter()
-            .map(|f| dir.join(f))
-            .find(|p| p.exists())
-            .unwrap_or_else(|| dir.join("trajectory.bin"));
-        if bin.exists() {
-            if opts.export_bin {
-                crate::output::export_csv(dir).map_err(|e| PlotError::Export {
-                    path: bin.clone(),
-                    message: format!("{e:#}"),
-                })?;
-            } else {
-                return Err(PlotError::Missing {
-                    path: traj_path,
-                    hint: format!(
-                        " (the run logged {}: run `world export {}` first)",
-                        bin.file_name().unwrap_or_default().to_string_lossy(),
-                        dir.display()
-                    ),
-                });
-            }
-        } else {
-            return Err(PlotError::Missing {
-                path: traj_path,
-                hint: " (is this a run's output folder?)".into(),
-            });
-        }
-    }
-
+    let traj_path = trajectory_csv(dir, opts)?;
     let metrics = data::read_metrics(&dir.join("metrics.csv"), opts.max_points)?;
     let times: Vec<Option<f64>> = opts
         .times
@@ -328,14 +302,66 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
         Some(l) => Some(l),
         None => data::read_latency(&dir.join("steps.csv"))?,
     };
+    let geo = geometry(dir, scenario.as_ref(), &summary);
+    Ok(Run {
+        traj,
+        leader,
+        metrics,
+        summary,
+        latency,
+        geo,
+        max_points: opts.max_points.max(4),
+    })
+}
 
+/// The path of the run's `trajectory.csv`; when only a compact or bincode
+/// log exists, exports it first (if `opts.export_bin`, else an error).
+fn trajectory_csv(dir: &Path, opts: &PlotOptions) -> Result<PathBuf, PlotError> {
+    let traj_path = dir.join("trajectory.csv");
+    if traj_path.exists() {
+        return Ok(traj_path);
+    }
+    let bin = [crate::output::compact::COMPACT_FILE, "trajectory.bin"]
+        .iter()
+        .map(|f| dir.join(f))
+        .find(|p| p.exists())
+        .unwrap_or_else(|| dir.join("trajectory.bin"));
+    if !bin.exists() {
+        return Err(PlotError::Missing {
+            path: traj_path,
+            hint: " (is this a run's output folder?)".into(),
+        });
+    }
+    if !opts.export_bin {
+        return Err(PlotError::Missing {
+            path: traj_path,
+            hint: format!(
+                " (the run logged {}: run `world export {}` first)",
+                bin.file_name().unwrap_or_default().to_string_lossy(),
+                dir.display()
+            ),
+        });
+    }
+    crate::output::export_csv(dir).map_err(|e| PlotError::Export {
+        path: bin.clone(),
+        message: format!("{e:#}"),
+    })?;
+    Ok(traj_path)
+}
+
+/// What the figures know of the scenario; its name from the scenario,
+/// else the summary, else the folder.
+fn geometry(
+    dir: &Path,
+    scenario: Option<&flock::Scenario>,
+    summary: &serde_json::Map<String, serde_json::Value>,
+) -> Geometry {
     let folder_name = dir
         .canonicalize()
         .ok()
         .and_then(|d| d.file_name().map(|s| s.to_string_lossy().into_owned()))
         .unwrap_or_else(|| "run".into());
     let name = scenario
-        .as_ref()
         .map(|s| s.name.clone())
         .or_else(|| {
             summary
@@ -344,7 +370,7 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
                 .map(str::to_string)
         })
         .unwrap_or(folder_name);
-    let geo = match &scenario {
+    match scenario {
         Some(sc) => Geometry {
             name,
             r_s: Some(sc.r_s),
@@ -361,16 +387,7 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
             r_b: DEFAULT_BODY_RADIUS,
             obstacles: Vec::new(),
         },
-    };
-    Ok(Run {
-        traj,
-        leader,
-        metrics,
-        summary,
-        latency,
-        geo,
-        max_points: opts.max_points.max(4),
-    })
+    }
 }
 
 /// A figure: its file stem and size in pixels.
@@ -397,7 +414,11 @@ impl Fig {
     }
 }
 
-type DrawResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
+/// Why a drawing failed (a plotters backend's error).
+type DrawError = Box<dyn std::error::Error + Send + Sync>;
+
+/// The result of drawing on a plotters backend.
+type DrawResult = Result<(), DrawError>;
 
 /// Draws one figure as SVG and as PNG.
 fn render(out: &Path, run: &Run, fig: Fig) -> Result<Vec<PathBuf>, PlotError> {

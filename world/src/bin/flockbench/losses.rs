@@ -11,7 +11,7 @@
 //! how late those steps started. A loss handled off the step's critical
 //! path costs the others nothing: their misses there are those of any step.
 
-use super::{bin, tmp, Agents};
+use crate::common::{bin, machine, tmp, Agents};
 use anyhow::{bail, Context, Result};
 use flock::ipc::{self as fipc, RunName};
 use std::collections::{BTreeMap, BTreeSet};
@@ -63,7 +63,7 @@ pub fn losses(a: &LossArgs) -> Result<()> {
     if !(a.restart_after > 0.0 && a.restart_after < a.every) {
         bail!("--restart-after must lie between 0 and --every");
     }
-    let dir = tmp("losses");
+    let dir = tmp("losses")?;
     let scen = longer_scenario(a, &dir)?;
     let sc = flock::Scenario::load(&scen)?;
     let out = dir.join("out");
@@ -308,7 +308,7 @@ fn print_report(
         sc.ids.len(),
         a.every,
         a.restart_after,
-        super::machine()
+        machine()
     );
     println!(
         "{:>6} {:>6} {:>7} {:>12} {:>14} {:>16}",

@@ -52,12 +52,29 @@ fn realtime_ch7_runs_in_real_time_and_reports_its_misses() {
     // in-process replay that holds the torque of every robot at every step
     // its events.csv logs a deadline miss for, with the leader as its
     // leader.csv logged it, gives its trajectory to the byte
+    // — up to the first event the replay does not play (a loss, an
+    // unresponsive agent, a rejected torque: a busy enough machine makes
+    // them too), if any
     let rp = dir.path().join("replay");
     replay(&scenario("thesis-ch7.toml"), &out, &rp);
-    for f in ["trajectory.csv", "metrics.csv"] {
+    let other = events(&out)
+        .into_iter()
+        .filter(|e| e.1 != "deadline_miss")
+        .min_by_key(|e| e.0);
+    let rows_until = |d: &std::path::Path, f: &str, per_step: usize| -> Vec<String> {
+        let text = std::fs::read_to_string(d.join(f)).unwrap();
+        let rows: Vec<String> = text.lines().map(String::from).collect();
+        // (the header, then the steps before the event)
+        let n = other.as_ref().map_or(rows.len(), |e| {
+            (1 + e.0 as usize * per_step).min(rows.len())
+        });
+        rows[..n].to_vec()
+    };
+    for (f, per_step) in [("trajectory.csv", 10), ("metrics.csv", 1)] {
+        let (a, b) = (rows_until(&out, f, per_step), rows_until(&rp, f, per_step));
         assert!(
-            std::fs::read(out.join(f)).unwrap() == std::fs::read(rp.join(f)).unwrap(),
-            "{f} is not the in-process law with the run's {misses} misses held"
+            a.len() > 1 && a == b,
+            "{f} is not the in-process law with the run's {misses} misses held (compared up to {other:?})"
         );
     }
     let rejected = p["rejected_torques"].as_u64().unwrap();

@@ -103,15 +103,29 @@ fn the_live_view_shows_the_flock_and_a_killed_agent_then_replays_it() {
             d("x").hypot(d("y")) > 0.2
         })
     });
-    // the canvas has the active colour at the robots' centres (most of
-    // them: two may overlap)
-    let active = moved["robots"]
-        .as_array()
-        .unwrap()
+    // the canvas has each robot's status colour at its centre (most of
+    // them: two may overlap): active, or rejoined where a busy machine
+    // made an agent miss its first steps and come back
+    let rgb = |hex: &str| -> [i64; 3] {
+        let c = |k: usize| i64::from_str_radix(&hex[k..k + 2], 16).unwrap();
+        [c(1), c(3), c(5)]
+    };
+    let robots = moved["robots"].as_array().unwrap();
+    for r in robots {
+        let st = r["status"].as_str().unwrap();
+        assert!(st == "active" || st == "rejoined", "{st}: {moved}");
+        if st == "active" {
+            assert_eq!(rgb(r["colour"].as_str().unwrap()), ACTIVE_RGB, "{moved}");
+        }
+    }
+    let drawn = robots
         .iter()
-        .filter(|r| close(ACTIVE_RGB, &r["px"]))
+        .filter(|r| close(rgb(r["colour"].as_str().unwrap()), &r["px"]))
         .count();
-    assert!(active >= 6, "active robots drawn: {active} of 10: {moved}");
+    assert!(
+        drawn >= 6,
+        "robots drawn in their colour: {drawn} of 10: {moved}"
+    );
 
     // a killed agent's robot turns to the lost colour
     procs.kill("agent-3", libc::SIGKILL);

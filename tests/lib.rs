@@ -2,7 +2,7 @@
 //! processes with unique run names, bounds every wait, kills what it started
 //! (by pid) and checks that no iceoryx2 resource of the run is left.
 
-use flock::ipc::RunName;
+use flock_transport::RunName;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -40,6 +40,11 @@ pub fn bins() -> &'static Bins {
             "-p",
             "flock-leader",
             "--bins",
+            // `agent --misbehave`: the same features as this test build
+            // (the tests crate depends on the agent with them), so the
+            // binary is not rebuilt back and forth
+            "--features",
+            "flock-agent/test-hooks",
         ])
         .arg("--target-dir")
         .arg(target_dir)
@@ -248,17 +253,17 @@ pub fn wait_unlocked(out: &Path, timeout: Duration) -> bool {
 /// processes left, as a user's `world clean` would).
 pub fn leftovers(run: &str) -> Vec<String> {
     let r = RunName::new(run).expect("run name");
-    flock::ipc::cleanup::leftovers(&r)
+    flock_transport::cleanup::leftovers(&r)
 }
 
 /// Asserts that nothing of the run remains, cleaning what killed processes
 /// left first (a killed process cannot clean after itself).
 pub fn assert_clean(run: &str) {
     let r = RunName::new(run).expect("run name");
-    let _ = flock::ipc::cleanup::clean_run(&r);
-    let left = flock::ipc::cleanup::leftovers(&r);
+    let _ = flock_transport::cleanup::clean_run(&r);
+    let left = flock_transport::cleanup::leftovers(&r);
     assert!(left.is_empty(), "run {run} left: {left:?}");
-    let dir = flock::ipc::registry::run_dir(&r);
+    let dir = flock_transport::registry::run_dir(&r);
     assert!(
         !dir.exists(),
         "run {run} left its registry entry {}",
@@ -320,7 +325,7 @@ pub fn start_flock_with(
     out: &Path,
     world_args: &[&str],
 ) {
-    let sc = flock::Scenario::load(scenario).expect("scenario");
+    let sc = flock_transport::load_scenario(scenario).expect("scenario");
     procs.spawn(
         "world",
         world_cmd(scenario, mode, run, out).args(world_args),
@@ -340,7 +345,7 @@ pub fn summary(out: &Path) -> serde_json::Value {
 
 /// Runs a scenario in-process (through the library) into `out`.
 pub fn in_process(scenario: &Path, out: &Path) -> world::observe::Summary {
-    let sc = flock::Scenario::load(scenario).expect("scenario");
+    let sc = flock_transport::load_scenario(scenario).expect("scenario");
     let w = world::World::new(sc);
     let mut o = world::output::RunOutput::create(out, &w, world::output::LogOptions::default())
         .expect("output");
@@ -389,7 +394,7 @@ impl world::Controllers for Replay {
 /// its `trajectory.csv` and `metrics.csv` must be those of the run, byte
 /// for byte, however many misses a busy machine caused.
 pub fn replay(scenario: &std::path::Path, run_out: &std::path::Path, out: &std::path::Path) {
-    let sc = flock::Scenario::load(scenario).unwrap();
+    let sc = flock_transport::load_scenario(scenario).unwrap();
     let index = |id: &str| {
         let id: u32 = id.parse().unwrap();
         sc.ids.iter().position(|&i| i == id).unwrap()

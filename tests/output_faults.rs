@@ -31,8 +31,8 @@ struct Cleanup(Vec<String>);
 impl Drop for Cleanup {
     fn drop(&mut self) {
         for run in &self.0 {
-            if let Ok(r) = flock::ipc::RunName::new(run) {
-                let _ = flock::ipc::cleanup::clean_run(&r);
+            if let Ok(r) = flock_transport::RunName::new(run) {
+                let _ = flock_transport::cleanup::clean_run(&r);
             }
         }
     }
@@ -186,8 +186,8 @@ fn kill_a_running_world(procs: &mut Procs, run: &str, dir: &Path) -> (PathBuf, i
 }
 
 fn registry_entry(run: &str) -> bool {
-    let r = flock::ipc::RunName::new(run).unwrap();
-    flock::ipc::registry::run_dir(&r)
+    let r = flock_transport::RunName::new(run).unwrap();
+    flock_transport::registry::run_dir(&r)
         .join("world.json")
         .exists()
 }

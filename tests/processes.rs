@@ -681,10 +681,10 @@ fn a_second_agent_with_a_live_id_is_refused() {
 fn an_agent_of_another_build_is_refused() {
     // a world record of another message version
     let run = unique_run("version");
-    let r = flock::ipc::RunName::new(&run).unwrap();
-    let dir = flock::ipc::registry::run_dir(&r);
+    let r = flock_transport::RunName::new(&run).unwrap();
+    let dir = flock_transport::registry::run_dir(&r);
     std::fs::create_dir_all(&dir).unwrap();
-    let mut rec = flock::ipc::registry::WorldRecord::new(&r, vec![1], false, "lockstep", "x");
+    let mut rec = flock_transport::registry::WorldRecord::new(&r, vec![1], false, "lockstep", "x");
     rec.message_version += 100;
     std::fs::write(dir.join("world.json"), serde_json::to_string(&rec).unwrap()).unwrap();
     let o = agent_cmd(&run, 1).output().unwrap();
@@ -715,16 +715,16 @@ mod layout {
 fn a_service_of_another_layout_is_refused_not_misread() {
     use iceoryx2::prelude::*;
     let run = unique_run("layout");
-    let r = flock::ipc::RunName::new(&run).unwrap();
+    let r = flock_transport::RunName::new(&run).unwrap();
     // this test process plays a world of the current build …
-    let rec = flock::ipc::registry::WorldRecord::new(&r, vec![1], false, "lockstep", "x");
-    flock::ipc::registry::claim(&rec).unwrap();
+    let rec = flock_transport::registry::WorldRecord::new(&r, vec![1], false, "lockstep", "x");
+    flock_transport::registry::claim(&rec).unwrap();
     // … whose neighbourhood service has another layout
-    let node = flock::ipc::node(&r, "impostor").unwrap();
+    let node = flock_transport::node(&r, "impostor").unwrap();
     let name = ServiceName::new(&r.world_service(std::process::id(), "nbhd/1")).unwrap();
     let svc = node
         .service_builder(&name)
-        .publish_subscribe::<[flock::Body]>()
+        .publish_subscribe::<[flock_transport::msg::WireBody]>()
         .user_header::<layout::OtherHeader>()
         .create()
         .unwrap();
@@ -734,7 +734,7 @@ fn a_service_of_another_layout_is_refused_not_misread() {
         .unwrap();
     drop(svc);
     drop(node);
-    flock::ipc::registry::release(&r);
+    flock_transport::registry::release(&r);
     assert_eq!(
         o.status.code(),
         Some(2),
@@ -990,7 +990,11 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
         let st = procs
             .wait(&format!("agent-{id}"), Duration::from_secs(10))
             .expect("the agent notices");
-        assert_eq!(st.code(), Some(3), "agent {id}");
+        assert_eq!(
+            st.code(),
+            Some(flock_transport::exit::WORLD_GONE),
+            "agent {id}"
+        );
     }
     let mut err = String::new();
     use std::io::Read;

@@ -172,7 +172,7 @@ fn kill_the_world(procs: &mut Procs, out: &Path, bytes: u64, after: Duration, tr
         let st = procs
             .wait(l, Duration::from_secs(10))
             .unwrap_or_else(|| panic!("{l} did not notice the dead world"));
-        assert_eq!(st.code(), Some(3), "{l}");
+        assert_eq!(st.code(), Some(flock_transport::exit::WORLD_GONE), "{l}");
     }
     assert!(
         t.elapsed() < Duration::from_secs(5),
@@ -183,14 +183,14 @@ fn kill_the_world(procs: &mut Procs, out: &Path, bytes: u64, after: Duration, tr
 }
 
 /// Removes the registry entry a killed world left behind, as `world clean`
-/// should: `flock::ipc::cleanup::clean_run` removes the dead nodes and
+/// should: `flock_transport::cleanup::clean_run` removes the dead nodes and
 /// stale services but not (yet) the dead world's `world.json`, so
 /// `assert_clean` would find it. A no-op once `clean_run` does it.
 fn remove_dead_world_record(run: &str, killed_pid: Option<u32>) {
-    let r = flock::ipc::RunName::new(run).unwrap();
-    if let Ok(Some(rec)) = flock::ipc::registry::read(&r) {
+    let r = flock_transport::RunName::new(run).unwrap();
+    if let Ok(Some(rec)) = flock_transport::registry::read(&r) {
         if killed_pid.is_none_or(|p| p == rec.pid) && !rec.is_alive() {
-            flock::ipc::registry::remove_entry(&r);
+            flock_transport::registry::remove_entry(&r);
         }
     }
 }
@@ -201,8 +201,8 @@ struct Cleanup(String);
 
 impl Drop for Cleanup {
     fn drop(&mut self) {
-        if let Ok(r) = flock::ipc::RunName::new(&self.0) {
-            let _ = flock::ipc::cleanup::clean_run(&r);
+        if let Ok(r) = flock_transport::RunName::new(&self.0) {
+            let _ = flock_transport::cleanup::clean_run(&r);
         }
         remove_dead_world_record(&self.0, None);
     }
@@ -410,7 +410,7 @@ impl world::Controllers for Holding {
 
 fn holding_run(scen: &Path, out: &Path, index: usize, from: u64) {
     std::fs::create_dir_all(out).unwrap();
-    let sc = flock::Scenario::load(scen).unwrap();
+    let sc = flock_transport::load_scenario(scen).unwrap();
     let w = world::World::new(sc);
     let mut o =
         world::output::RunOutput::create(out, &w, world::output::LogOptions::default()).unwrap();

@@ -200,7 +200,7 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
     );
     let scen = with_duration("thesis-ch5.toml", 300.0, dir.path());
     let out = dir.path().join("out");
-    let sc = flock::Scenario::load(&scen).unwrap();
+    let sc = flock_transport::load_scenario(&scen).unwrap();
     procs.spawn(
         "world",
         world_cmd(&scen, "realtime", &run, &out).env("FLOCK_RUNTIME_DIR", &runtime),
@@ -295,9 +295,9 @@ fn kill_agent_and_chaos_act_only_on_this_users_flock_by_the_pid_its_world_knows(
 
 /// [`assert_clean`] for a run of a registry of its own.
 fn assert_clean_in(run: &str, runtime: &Path) {
-    let r = flock::ipc::RunName::new(run).unwrap();
-    let _ = flock::ipc::cleanup::clean_run(&r);
-    let left = flock::ipc::cleanup::leftovers(&r);
+    let r = flock_transport::RunName::new(run).unwrap();
+    let _ = flock_transport::cleanup::clean_run(&r);
+    let left = flock_transport::cleanup::leftovers(&r);
     assert!(left.is_empty(), "run {run} left: {left:?}");
     assert!(
         !runtime.join(run).join("world.json").exists(),

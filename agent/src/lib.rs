@@ -5,9 +5,10 @@
 
 use flock::body::Body;
 use flock::control::{command, View};
-use flock::ipc::ports::AgentPorts;
-use flock::ipc::{iox, registry, signal, IpcError, RunName};
-use flock::msg::{command, monotonic_ns, NeighbourhoodHeader, TorqueMsg, WireLaw, HELLO_STEP};
+use flock_transport::msg::{command, monotonic_ns, NeighbourhoodHeader, TorqueMsg, WireLaw};
+use flock_transport::ports::AgentPorts;
+use flock_transport::serve::{serve, serve_worlds, Server};
+use flock_transport::{signal, IpcError, RunName};
 use std::time::Duration;
 
 /// How the agent is started.
@@ -25,41 +26,16 @@ pub struct Options {
     /// with empty fields): what this robot saw.
     pub trace: Option<std::path::PathBuf>,
     /// Test only: answer wrongly from some step on.
+    #[cfg(feature = "test-hooks")]
     pub misbehave: Option<Misbehaviour>,
 }
 
-/// A wrong answer, for testing how the world copes (`agent --misbehave`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Misbehave {
-    /// Non-finite torques.
-    Nan,
-    /// Torques stamped with another step than the one asked.
-    WrongStep,
-    /// Right torques, 25 ms late (after any 10 ms period's deadline).
-    Slow,
-}
+#[cfg(feature = "test-hooks")]
+mod hooks;
+#[cfg(feature = "test-hooks")]
+pub use hooks::{Misbehave, Misbehaviour};
 
-/// What to answer wrongly, and from which step on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Misbehaviour {
-    pub kind: Misbehave,
-    pub from_step: u64,
-}
-
-impl std::str::FromStr for Misbehave {
-    type Err = String;
-    /// `nan`, `wrong-step` or `slow` (`agent --misbehave`).
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "nan" => Ok(Misbehave::Nan),
-            "wrong-step" => Ok(Misbehave::WrongStep),
-            "slow" => Ok(Misbehave::Slow),
-            _ => Err(format!("`{s}`: nan, wrong-step or slow")),
-        }
-    }
-}
-
-pub use flock::ipc::Exit;
+pub use flock_transport::Exit;
 
 fn id_list(ids: &[u32]) -> String {
     match (ids.first(), ids.last()) {
@@ -74,17 +50,14 @@ fn id_list(ids: &[u32]) -> String {
 
 /// Runs the agent until the world stops it, disappears, or a signal comes.
 pub fn run(opts: &Options) -> Result<Exit, IpcError> {
-    signal::install();
-    loop {
-        // the world's registry entry comes first: it names the world (its
-        // services carry its pid) and says whether this build can talk to it
-        let world = registry::wait_for_world(&opts.run, opts.wait_world, &signal::requested)?;
+    let who = format!("agent {}", opts.id);
+    serve_worlds(&opts.run, opts.wait_world, opts.wait_again, &who, |world| {
         if !world.robots.contains(&opts.id) {
-            flock::ipc::ports::report_refusal(
+            flock_transport::ports::report_refusal(
                 &opts.run,
                 world.pid,
                 opts.id,
-                flock::msg::refusal::UNKNOWN_ID,
+                flock_transport::msg::refusal::UNKNOWN_ID,
             );
             return Err(IpcError::Refused(format!(
                 "robot {} is not part of run `{}` (its robots: {})",
@@ -100,108 +73,89 @@ pub fn run(opts: &Options) -> Result<Exit, IpcError> {
             opts.wait_world,
             &signal::requested,
         )?;
-        let exit = serve(&ports, opts, world.pid)?;
-        drop(ports);
-        if exit == Exit::WorldGone && opts.wait_again && !signal::requested() {
-            eprintln!(
-                "agent {}: the world of run `{}` is gone; waiting for a new one",
-                opts.id, opts.run
-            );
-            continue;
-        }
-        return Ok(exit);
+        let mut agent = Agent::new(&ports, opts)?;
+        serve(&mut agent, &opts.run, world.pid)
+    })
+}
+
+/// The agent's side of the serve loop: its ports, the neighbours of the
+/// last neighbourhood, the decoded law and the trace file.
+struct Agent<'a> {
+    ports: &'a AgentPorts,
+    opts: &'a Options,
+    neighbours: Vec<Body>,
+    law_cache: Option<(WireLaw, flock::Law)>,
+    trace: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl<'a> Agent<'a> {
+    fn new(ports: &'a AgentPorts, opts: &'a Options) -> Result<Self, IpcError> {
+        let trace = match &opts.trace {
+            Some(p) => Some(open_trace(p)?),
+            None => None,
+        };
+        Ok(Agent {
+            ports,
+            opts,
+            neighbours: Vec::new(),
+            law_cache: None,
+            trace,
+        })
     }
 }
 
-fn serve(ports: &AgentPorts, opts: &Options, world_pid: u32) -> Result<Exit, IpcError> {
+/// Opens (appending) the trace file and writes its header.
+fn open_trace(p: &std::path::Path) -> Result<std::io::BufWriter<std::fs::File>, IpcError> {
     use std::io::Write;
-    let mut trace = match &opts.trace {
-        Some(p) => {
-            let f = std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(p)
-                .map_err(|e| {
-                    IpcError::Refused(format!("cannot open trace file {}: {e}", p.display()))
-                })?;
-            let mut w = std::io::BufWriter::new(f);
-            let _ = writeln!(w, "step,x,y,theta,v,omega");
-            Some(w)
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(p)
+        .map_err(|e| IpcError::Refused(format!("cannot open trace file {}: {e}", p.display())))?;
+    let mut w = std::io::BufWriter::new(f);
+    let _ = writeln!(w, "step,x,y,theta,v,omega");
+    Ok(w)
+}
+
+impl Server for Agent<'_> {
+    /// The header and when it was received \[ns\] (the bodies are in
+    /// `neighbours`).
+    type Request = (NeighbourhoodHeader, u64);
+
+    fn hello(&mut self) -> Result<(), IpcError> {
+        self.ports.send_hello()
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), IpcError> {
+        self.ports.wait_wake(timeout)
+    }
+
+    fn newest(&mut self) -> Result<Option<Self::Request>, IpcError> {
+        let h = self.ports.newest_neighbourhood(&mut self.neighbours)?;
+        Ok(h.map(|h| (h, monotonic_ns())))
+    }
+
+    fn is_stop(&self, (h, _): &Self::Request) -> bool {
+        h.command == command::STOP
+    }
+
+    fn answer(&mut self, (h, t_receive_ns): Self::Request) -> Result<(), IpcError> {
+        if let Some(t) = self.trace.as_mut() {
+            let _ = write_trace(t, h.step, &self.neighbours);
         }
-        None => None,
-    };
-    // announce this process (the world takes a restarted agent back on it)
-    ports
-        .torque_pub
-        .send_copy(TorqueMsg {
-            step: HELLO_STEP,
-            sender: opts.id,
-            pid: std::process::id(),
-            t_publish_ns: monotonic_ns(),
-            ..Default::default()
-        })
-        .map_err(iox("sending hello"))?;
-    ports
-        .ready_notifier
-        .notify()
-        .map_err(iox("notifying the world"))?;
-    let mut watch = registry::WorldWatch::new(&opts.run, world_pid);
-    let mut law_cache: Option<(flock::msg::WireLaw, flock::Law)> = None;
-    loop {
-        if signal::requested() {
-            return Ok(Exit::Signal);
+        let law = law_of(&mut self.law_cache, &h.law)?;
+        #[allow(unused_mut)]
+        let mut msg = answer(&law, &h, &self.neighbours, self.opts.id, t_receive_ns);
+        #[cfg(feature = "test-hooks")]
+        hooks::misbehave(&mut msg, h.step, self.opts.misbehave);
+        self.ports.send_torque(msg)
+    }
+
+    fn stopped(&mut self) {
+        use std::io::Write;
+        if let Some(t) = self.trace.as_mut() {
+            let _ = t.flush();
         }
-        flock::ipc::ports::wait_events(
-            &ports.wake_listener,
-            Duration::from_millis(100),
-            |_| {},
-            "waiting for a neighbourhood",
-        )?;
-        // only the newest neighbourhood matters
-        let mut newest = None;
-        while let Some(s) = ports
-            .nbhd_sub
-            .receive()
-            .map_err(iox("receiving a neighbourhood"))?
-        {
-            newest = Some(s);
-        }
-        let Some(sample) = newest else {
-            if watch.gone() {
-                return Ok(Exit::WorldGone);
-            }
-            continue;
-        };
-        let t_receive_ns = monotonic_ns();
-        watch.heard();
-        let h = *sample.user_header();
-        if h.command == command::STOP {
-            if let Some(t) = trace.as_mut() {
-                let _ = t.flush();
-            }
-            return Ok(Exit::Stopped);
-        }
-        if let Some(t) = trace.as_mut() {
-            let _ = write_trace(t, h.step, sample.payload());
-        }
-        let law = law_of(&mut law_cache, &h.law)?;
-        let msg = answer(
-            &law,
-            &h,
-            sample.payload(),
-            opts.id,
-            t_receive_ns,
-            opts.misbehave,
-        );
-        drop(sample);
-        ports
-            .torque_pub
-            .send_copy(msg)
-            .map_err(iox("sending a torque"))?;
-        ports
-            .ready_notifier
-            .notify()
-            .map_err(iox("notifying the world"))?;
     }
 }
 
@@ -244,25 +198,23 @@ pub fn law_of(
 }
 
 /// The answer to the neighbourhood of one step: the torque of the pure
-/// control law on what the header and payload say robot `id` sees (or the
-/// wrong answer `misbehave` asks for, from its step on).
+/// control law on what the header and payload say robot `id` sees.
 pub fn answer(
     law: &flock::Law,
     h: &NeighbourhoodHeader,
     neighbours: &[Body],
     id: u32,
     t_receive_ns: u64,
-    misbehave: Option<Misbehaviour>,
 ) -> TorqueMsg {
     let view = View {
-        own: h.own,
+        own: h.own.into(),
         neighbours,
         leader_broadcast: (h.has_leader_broadcast != 0).then_some(h.leader_broadcast),
         repulsive: h.repulsive as usize,
         links: h.links as usize,
     };
     let c = command(law, &view);
-    let mut msg = TorqueMsg {
+    TorqueMsg {
         step: h.step,
         sender: id,
         pid: std::process::id(),
@@ -273,18 +225,7 @@ pub fn answer(
         u_demanded: c.u_demanded,
         safeguarded: c.safeguarded as u32,
         _pad: 0,
-    };
-    if let Some(m) = misbehave.filter(|m| h.step >= m.from_step) {
-        match m.kind {
-            Misbehave::Nan => msg.tau = [f64::NAN, f64::NAN],
-            Misbehave::WrongStep => msg.step = h.step + 1000,
-            Misbehave::Slow => {
-                std::thread::sleep(Duration::from_millis(25));
-                msg.t_publish_ns = monotonic_ns();
-            }
-        }
     }
-    msg
 }
 
 #[cfg(test)]
@@ -296,7 +237,7 @@ mod tests {
         let p = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../scenarios")
             .join(name);
-        flock::Scenario::load(&p).unwrap()
+        flock_transport::load_scenario(&p).unwrap()
     }
 
     fn body(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Body {
@@ -315,20 +256,10 @@ mod tests {
             robot: 3,
             t_publish_ns: 12345,
             t: step as f64 * 0.01,
-            own,
+            own: own.into(),
             law: WireLaw::from(law),
             ..Default::default()
         }
-    }
-
-    #[test]
-    fn misbehaviours_parse_by_name() {
-        assert_eq!("nan".parse::<Misbehave>(), Ok(Misbehave::Nan));
-        assert_eq!("wrong-step".parse::<Misbehave>(), Ok(Misbehave::WrongStep));
-        assert_eq!("slow".parse::<Misbehave>(), Ok(Misbehave::Slow));
-        let e = "late".parse::<Misbehave>().unwrap_err();
-        assert!(e.contains("`late`") && e.contains("wrong-step"), "{e}");
-        assert!("NaN".parse::<Misbehave>().is_err());
     }
 
     #[test]
@@ -411,7 +342,7 @@ mod tests {
         h.repulsive = 1;
         h.has_leader_broadcast = 1;
         h.leader_broadcast = [3.0, 2.0];
-        let m = answer(&law, &h, &nb, 3, 999, None);
+        let m = answer(&law, &h, &nb, 3, 999);
         let want = command(
             &law,
             &View {
@@ -432,16 +363,16 @@ mod tests {
         // every field of the header counts: the broadcast only with its flag…
         let mut no_bc = h;
         no_bc.has_leader_broadcast = 0;
-        let without = answer(&law, &no_bc, &nb, 3, 0, None);
+        let without = answer(&law, &no_bc, &nb, 3, 0);
         assert_ne!(without.tau, m.tau);
         let mut junk = no_bc;
         junk.leader_broadcast = [1e9, -1e9];
-        assert_eq!(answer(&law, &junk, &nb, 3, 0, None).tau, without.tau);
+        assert_eq!(answer(&law, &junk, &nb, 3, 0).tau, without.tau);
         // …and how many neighbours are repulsive-only
         let mut rep0 = h;
         rep0.repulsive = 0;
         assert_eq!(
-            answer(&law, &rep0, &nb, 3, 0, None).u_demanded,
+            answer(&law, &rep0, &nb, 3, 0).u_demanded,
             command(
                 &law,
                 &View {
@@ -455,45 +386,7 @@ mod tests {
             .u_demanded
         );
         // alone and at rest: no torque
-        let alone = answer(&law, &header(&law, 0, Body::default()), &[], 3, 0, None);
+        let alone = answer(&law, &header(&law, 0, Body::default()), &[], 3, 0);
         assert_eq!(alone.tau, [0.0, 0.0]);
-    }
-
-    #[test]
-    fn misbehaviour_starts_at_its_step() {
-        let law = scenario("thesis-ch5.toml").law;
-        let own = body(0.0, 0.0, 0.0, 0.5, 0.0);
-        let nb = [body(1.0, 0.5, 0.3, 0.2, 0.1)];
-        let at = |step: u64, kind: Misbehave| {
-            let mut h = header(&law, step, own);
-            h.count = 1;
-            h.links = 1;
-            let m = Misbehaviour {
-                kind,
-                from_step: 10,
-            };
-            (
-                answer(&law, &h, &nb, 3, 0, Some(m)),
-                answer(&law, &h, &nb, 3, 0, None),
-            )
-        };
-        for kind in [Misbehave::Nan, Misbehave::WrongStep, Misbehave::Slow] {
-            let (bad, good) = at(9, kind);
-            assert_eq!(
-                (bad.step, bad.tau),
-                (good.step, good.tau),
-                "{kind:?} before its step"
-            );
-        }
-        let (bad, good) = at(10, Misbehave::Nan);
-        assert!(bad.tau.iter().all(|t| t.is_nan()) && good.tau.iter().all(|t| t.is_finite()));
-        assert_eq!(bad.step, 10);
-        let (bad, good) = at(11, Misbehave::WrongStep);
-        assert_eq!((bad.step, bad.tau), (1011, good.tau));
-        // slow: the right torque, published 25 ms after it was computed
-        let before = monotonic_ns();
-        let (bad, good) = at(10, Misbehave::Slow);
-        assert!(bad.t_publish_ns >= before + 25_000_000, "{bad:?}");
-        assert_eq!((bad.step, bad.tau), (good.step, good.tau));
     }
 }

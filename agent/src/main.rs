@@ -1,6 +1,7 @@
 //! `agent --run <name> --id <i>`: one robot's controller process.
 
 use clap::Parser;
+use flock_transport::exit;
 use std::time::Duration;
 
 #[derive(Parser)]
@@ -18,7 +19,7 @@ struct Cli {
     #[arg(long)]
     id: u32,
     /// Seconds to wait for the world to appear.
-    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
+    #[arg(long, default_value_t = 60.0, value_parser = flock_transport::cli::seconds)]
     wait_world: f64,
     /// When the world disappears, wait for a new world of the same run.
     #[arg(long)]
@@ -26,26 +27,29 @@ struct Cli {
     /// Write every neighbour received to this CSV file (what the robot saw).
     #[arg(long)]
     trace: Option<std::path::PathBuf>,
-    /// Test only: send non-finite torques (`nan`), torques stamped with a
+    /// Test only (feature `test-hooks`): send non-finite torques (`nan`), torques stamped with a
     /// wrong step (`wrong-step`), or right torques 25 ms late (`slow`) …
+    #[cfg(feature = "test-hooks")]
     #[arg(long, hide = true, value_parser = parse_misbehave)]
     misbehave: Option<agent::Misbehave>,
     /// … from this step on.
+    #[cfg(feature = "test-hooks")]
     #[arg(long, hide = true, default_value_t = 0)]
     misbehave_from: u64,
 }
 
+#[cfg(feature = "test-hooks")]
 fn parse_misbehave(s: &str) -> Result<agent::Misbehave, String> {
     s.parse()
 }
 
 fn main() {
     let cli = Cli::parse();
-    let run = match flock::ipc::RunName::new(&cli.run) {
+    let run = match flock_transport::RunName::new(&cli.run) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("agent: {e}");
-            std::process::exit(2);
+            std::process::exit(exit::BAD_INPUT);
         }
     };
     let opts = agent::Options {
@@ -54,30 +58,29 @@ fn main() {
         wait_world: Duration::from_secs_f64(cli.wait_world),
         wait_again: cli.wait,
         trace: cli.trace.clone(),
+        #[cfg(feature = "test-hooks")]
         misbehave: cli.misbehave.map(|kind| agent::Misbehaviour {
             kind,
             from_step: cli.misbehave_from,
         }),
     };
-    match agent::run(&opts) {
-        Ok(agent::Exit::Stopped) => {}
+    let code = match agent::run(&opts) {
+        Ok(agent::Exit::Stopped) => exit::OK,
         Ok(agent::Exit::Signal) => {
             eprintln!("agent {}: stopped by a signal", cli.id);
+            exit::OK
         }
         Ok(agent::Exit::WorldGone) => {
             eprintln!(
                 "agent {}: the world of run `{}` is gone; exiting",
                 cli.id, cli.run
             );
-            std::process::exit(3);
+            exit::WORLD_GONE
         }
         Err(e) => {
             eprintln!("agent {}: {e}", cli.id);
-            std::process::exit(match e {
-                flock::ipc::IpcError::Refused(_)
-                | flock::ipc::IpcError::IncompatibleLayout { .. } => 2,
-                _ => 1,
-            });
+            exit::code_of(&e)
         }
-    }
+    };
+    std::process::exit(code);
 }

@@ -3,10 +3,11 @@
 //! at that step. Stateless, so a restarted leader resynchronises to
 //! whatever step the world asks for.
 
-use flock::ipc::ports::LeaderPorts;
-use flock::ipc::{iox, registry, signal, IpcError, RunName};
 use flock::leader::LeaderProfile;
-use flock::msg::{command, monotonic_ns, LeaderMsg, LeaderRequest, HELLO_STEP, LEADER_ID};
+use flock_transport::msg::{command, monotonic_ns, LeaderMsg, LeaderRequest, LEADER_ID};
+use flock_transport::ports::LeaderPorts;
+use flock_transport::serve::{serve, serve_worlds, Server};
+use flock_transport::{signal, IpcError, RunName};
 use std::time::Duration;
 
 #[derive(Debug, Clone)]
@@ -19,7 +20,7 @@ pub struct Options {
     pub wait_again: bool,
 }
 
-pub use flock::ipc::Exit;
+pub use flock_transport::Exit;
 
 impl Options {
     /// The options of `leader --scenario <file> [--run <name>]`: the
@@ -32,7 +33,7 @@ impl Options {
         wait_world: Duration,
         wait_again: bool,
     ) -> Result<Self, String> {
-        let sc = flock::Scenario::load(scenario).map_err(|e| e.to_string())?;
+        let sc = flock_transport::load_scenario(scenario).map_err(|e| e.to_string())?;
         let Some(profile) = sc.leader else {
             return Err(format!("{} has no [leader]", scenario.display()));
         };
@@ -57,88 +58,60 @@ pub fn reply(profile: &LeaderProfile, d: f64, req: &LeaderRequest) -> LeaderMsg 
         step: req.step,
         sender: LEADER_ID,
         pid: std::process::id(),
-        state: profile.state_at(req.t, d),
+        state: profile.state_at(req.t, d).into(),
         t_publish_ns: monotonic_ns(),
     }
 }
 
+/// Runs the leader until the world stops it, disappears, or a signal comes.
 pub fn run(opts: &Options) -> Result<Exit, IpcError> {
-    signal::install();
-    loop {
-        let world = registry::wait_for_world(&opts.run, opts.wait_world, &signal::requested)?;
-        if !world.leader {
-            return Err(IpcError::Refused(format!(
-                "run `{}` has no leader (its scenario's algorithm is flocking)",
-                opts.run
-            )));
-        }
-        let ports = LeaderPorts::open(&opts.run, world.pid, opts.wait_world, &signal::requested)?;
-        let exit = serve(&ports, opts, world.pid)?;
-        drop(ports);
-        if exit == Exit::WorldGone && opts.wait_again && !signal::requested() {
-            eprintln!(
-                "leader: the world of run `{}` is gone; waiting for a new one",
-                opts.run
-            );
-            continue;
-        }
-        return Ok(exit);
-    }
+    serve_worlds(
+        &opts.run,
+        opts.wait_world,
+        opts.wait_again,
+        "leader",
+        |world| {
+            if !world.leader {
+                return Err(IpcError::Refused(format!(
+                    "run `{}` has no leader (its scenario's algorithm is flocking)",
+                    opts.run
+                )));
+            }
+            let ports =
+                LeaderPorts::open(&opts.run, world.pid, opts.wait_world, &signal::requested)?;
+            serve(&mut Leader { ports, opts }, &opts.run, world.pid)
+        },
+    )
 }
 
-fn serve(ports: &LeaderPorts, opts: &Options, world_pid: u32) -> Result<Exit, IpcError> {
-    ports
-        .state_pub
-        .send_copy(LeaderMsg {
-            step: HELLO_STEP,
-            sender: LEADER_ID,
-            pid: std::process::id(),
-            t_publish_ns: monotonic_ns(),
-            ..Default::default()
-        })
-        .map_err(iox("sending hello"))?;
-    ports
-        .ready_notifier
-        .notify()
-        .map_err(iox("notifying the world"))?;
-    let mut watch = registry::WorldWatch::new(&opts.run, world_pid);
-    loop {
-        if signal::requested() {
-            return Ok(Exit::Signal);
-        }
-        flock::ipc::ports::wait_events(
-            &ports.wake_listener,
-            Duration::from_millis(100),
-            |_| {},
-            "waiting for a request",
-        )?;
-        let mut newest = None;
-        while let Some(s) = ports
-            .request_sub
-            .receive()
-            .map_err(iox("receiving a request"))?
-        {
-            newest = Some(*s.payload());
-        }
-        let Some(req) = newest else {
-            if watch.gone() {
-                return Ok(Exit::WorldGone);
-            }
-            continue;
-        };
-        watch.heard();
-        if req.command == command::STOP {
-            return Ok(Exit::Stopped);
-        }
-        let msg = reply(&opts.profile, opts.d, &req);
-        ports
-            .state_pub
-            .send_copy(msg)
-            .map_err(iox("sending the leader's state"))?;
-        ports
-            .ready_notifier
-            .notify()
-            .map_err(iox("notifying the world"))?;
+/// The leader's side of the serve loop: its ports and its profile.
+struct Leader<'a> {
+    ports: LeaderPorts,
+    opts: &'a Options,
+}
+
+impl Server for Leader<'_> {
+    type Request = LeaderRequest;
+
+    fn hello(&mut self) -> Result<(), IpcError> {
+        self.ports.send_hello()
+    }
+
+    fn wait(&mut self, timeout: Duration) -> Result<(), IpcError> {
+        self.ports.wait_wake(timeout)
+    }
+
+    fn newest(&mut self) -> Result<Option<LeaderRequest>, IpcError> {
+        self.ports.newest_request()
+    }
+
+    fn is_stop(&self, req: &LeaderRequest) -> bool {
+        req.command == command::STOP
+    }
+
+    fn answer(&mut self, req: LeaderRequest) -> Result<(), IpcError> {
+        self.ports
+            .send_state(reply(&self.opts.profile, self.opts.d, &req))
     }
 }
 
@@ -237,7 +210,7 @@ mod tests {
         let w = Duration::from_secs(5);
         let path = scenario("thesis-ch6.toml");
         let o = Options::from_scenario(&path, None, w, false).unwrap();
-        let sc = flock::Scenario::load(&path).unwrap();
+        let sc = flock_transport::load_scenario(&path).unwrap();
         assert_eq!(o.run.as_str(), "thesis-ch6");
         assert_eq!(Some(o.profile), sc.leader);
         assert_eq!(o.d, sc.params.d);

@@ -1,6 +1,7 @@
 //! `leader --scenario <file> [--run <name>]`: the virtual leader's process.
 
 use clap::Parser;
+use flock_transport::exit;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -19,7 +20,7 @@ struct Cli {
     #[arg(long)]
     run: Option<String>,
     /// Seconds to wait for the world to appear.
-    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
+    #[arg(long, default_value_t = 60.0, value_parser = flock_transport::cli::seconds)]
     wait_world: f64,
     /// When the world disappears, wait for a new world of the same run.
     #[arg(long)]
@@ -45,21 +46,18 @@ fn real_main(cli: &Cli) -> Result<i32, (i32, String)> {
         Duration::from_secs_f64(cli.wait_world),
         cli.wait,
     )
-    .map_err(|e| (2, e))?;
+    .map_err(|e| (exit::BAD_INPUT, e))?;
     let run = opts.run.clone();
     match leader::run(&opts) {
-        Ok(leader::Exit::WorldGone) => {
-            Err((3, format!("the world of run `{run}` is gone; exiting")))
-        }
+        Ok(leader::Exit::WorldGone) => Err((
+            exit::WORLD_GONE,
+            format!("the world of run `{run}` is gone; exiting"),
+        )),
         Ok(leader::Exit::Signal) => {
             eprintln!("leader: stopped by a signal");
-            Ok(0)
+            Ok(exit::OK)
         }
-        Ok(_) => Ok(0),
-        Err(
-            e
-            @ (flock::ipc::IpcError::Refused(_) | flock::ipc::IpcError::IncompatibleLayout { .. }),
-        ) => Err((2, e.to_string())),
-        Err(e) => Err((1, e.to_string())),
+        Ok(_) => Ok(exit::OK),
+        Err(e) => Err((exit::code_of(&e), e.to_string())),
     }
 }

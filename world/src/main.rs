@@ -3,7 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use flock::ipc::RunName;
+use flock_transport::RunName;
 use std::path::PathBuf;
 use world::output;
 use world::{exit, generate};
@@ -139,7 +139,7 @@ fn real_main(cli: Cli) -> Result<i32> {
             std::fs::write(&out, generate::lattice_toml(&opts))
                 .with_context(|| format!("cannot write {}", out.display()))?;
             // check that what we wrote loads
-            flock::Scenario::load(&out)?;
+            flock_transport::load_scenario(&out)?;
             println!("wrote {}", out.display());
             Ok(0)
         }
@@ -174,7 +174,7 @@ fn real_main(cli: Cli) -> Result<i32> {
             run_name,
             has_leader,
         } => {
-            let sc = flock::Scenario::load(&scenario)?;
+            let sc = flock_transport::load_scenario(&scenario)?;
             let id_list = sc
                 .ids
                 .iter()
@@ -204,9 +204,9 @@ fn real_main(cli: Cli) -> Result<i32> {
             mine,
         } => {
             let runs = if mine {
-                flock::ipc::registry::my_live_runs()
+                flock_transport::registry::my_live_runs()
             } else {
-                flock::ipc::registry::live_runs()
+                flock_transport::registry::live_runs()
             };
             match run {
                 None => {
@@ -243,7 +243,7 @@ fn real_main(cli: Cli) -> Result<i32> {
                         println!("{}", if r.leader { "yes" } else { "no" });
                     } else if agent_pid.is_some() || leader_pid {
                         let known = RunName::new(&r.run)
-                            .map(|n| flock::ipc::registry::read_pids(&n))
+                            .map(|n| flock_transport::registry::read_pids(&n))
                             .unwrap_or_default();
                         let pid = match agent_pid {
                             Some(id) => known.agent(id),
@@ -287,7 +287,7 @@ fn real_main(cli: Cli) -> Result<i32> {
         Cmd::Sweep(a) => world::sweep::cli(a),
         Cmd::Guard { dir } => Ok(output::guard::main(&dir)),
         Cmd::Clean { run: None, .. } => {
-            let done = flock::ipc::cleanup::clean_dead_runs();
+            let done = flock_transport::cleanup::clean_dead_runs();
             for d in &done {
                 println!("{d}");
             }
@@ -304,11 +304,11 @@ fn real_main(cli: Cli) -> Result<i32> {
                     return Ok(exit::BAD_INPUT);
                 }
             };
-            let done = flock::ipc::cleanup::clean_run(&run);
+            let done = flock_transport::cleanup::clean_run(&run);
             for d in &done {
                 println!("{d}");
             }
-            let left = flock::ipc::cleanup::leftovers(&run);
+            let left = flock_transport::cleanup::leftovers(&run);
             if left.is_empty() {
                 println!("run `{run}`: nothing left");
             } else {

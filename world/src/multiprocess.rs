@@ -1,6 +1,6 @@
 //! The world process's side of a multi-process run: each robot's torque
 //! comes from its own agent process, the leader's state from the leader
-//! process, over iceoryx2 (see `flock::ipc`).
+//! process, over iceoryx2 (see `flock_transport`).
 //!
 //! Two timings:
 //! - lockstep: each step waits for the torque of every live agent, as fast
@@ -19,15 +19,15 @@ use crate::observe::{Event, ProcessReport};
 use crate::run::Controllers;
 use anyhow::{bail, Context, Result};
 use flock::body::Body;
-use flock::ipc::ports::WorldPorts;
-use flock::ipc::registry::{self, pid_alive, WorldRecord};
-use flock::ipc::RunName;
 use flock::leader::advance;
 use flock::model::Torque;
-use flock::msg::{
+use flock_transport::msg::{
     command, monotonic_ns, sleep_until_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, HELLO_STEP,
     LEADER_ID, WORLD_ID,
 };
+use flock_transport::ports::WorldPorts;
+use flock_transport::registry::{self, pid_alive, WorldRecord};
+use flock_transport::RunName;
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
@@ -202,7 +202,7 @@ impl MultiProcess {
                  which only the in-process engine can do; run it with --in-process, or use sampling = \"zoh\""
             );
         }
-        match flock::ipc::config::raise_nofile_limit() {
+        match flock_transport::config::raise_nofile_limit() {
             Ok((_, after)) if (after as usize) < 16 * sc.n() + 64 => eprintln!(
                 "warning: only {after} open files allowed; {} agents need about {} (raise `ulimit -n`)",
                 sc.n(),
@@ -340,7 +340,7 @@ impl MultiProcess {
     }
 
     fn request_leader(&mut self, w: &World, k: u64) -> Result<()> {
-        if self.ports.leader.is_none() || self.leader_requested == Some(k) || k > w.scenario.steps {
+        if !self.ports.has_leader() || self.leader_requested == Some(k) || k > w.scenario.steps {
             return Ok(());
         }
         self.ports.send_leader_request(LeaderRequest {
@@ -375,7 +375,7 @@ impl MultiProcess {
             }
         }
         if let Some(s) = got {
-            self.leader_state = Some((k, s));
+            self.leader_state = Some((k, s.into()));
             return Ok(true);
         }
         Ok(matches!(self.leader_state, Some((s, _)) if s == k))
@@ -401,7 +401,7 @@ impl MultiProcess {
             count: bodies.len() as u32,
             t_publish_ns: t_pub,
             t: w.t(),
-            own: Body::of_robot(&w.robots[i]),
+            own: Body::of_robot(&w.robots[i]).into(),
             leader_broadcast: broadcast.unwrap_or([0.0, 0.0]),
             has_leader_broadcast: broadcast.is_some() as u32,
             repulsive: w.repulsive(i) as u32,
@@ -513,8 +513,10 @@ impl Controllers for MultiProcess {
         self.ports.drain_refusals(|r| refused.push(r))?;
         for r in refused {
             let why = match r.reason {
-                flock::msg::refusal::UNKNOWN_ID => "no robot of the run has this id",
-                flock::msg::refusal::ID_TAKEN => "a live agent already controls this robot",
+                flock_transport::msg::refusal::UNKNOWN_ID => "no robot of the run has this id",
+                flock_transport::msg::refusal::ID_TAKEN => {
+                    "a live agent already controls this robot"
+                }
                 _ => "refused",
             };
             self.refused_claims += 1;
@@ -525,7 +527,7 @@ impl Controllers for MultiProcess {
                 format!("{why} (pid {})", r.pid),
             );
         }
-        if self.ports.leader.is_none() {
+        if !self.ports.has_leader() {
             return Ok(None);
         }
         self.request_leader(w, k)?;
@@ -879,7 +881,7 @@ impl Controllers for MultiProcess {
             };
             let _ = self.ports.send_neighbourhood(a, header, &[]);
         }
-        if self.ports.leader.is_some() {
+        if self.ports.has_leader() {
             let _ = self.ports.send_leader_request(LeaderRequest {
                 command: command::STOP,
                 t_publish_ns: monotonic_ns(),

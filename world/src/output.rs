@@ -540,7 +540,7 @@ mod tests {
     #[test]
     fn every_file_of_a_run_is_written_at_the_same_step() {
         let d = tmp("sync");
-        let sc = flock::Scenario::load(
+        let sc = flock_transport::load_scenario(
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch7.toml"),
         )
         .unwrap();

@@ -2,8 +2,8 @@
 //! the run itself.
 
 use anyhow::{Context, Result};
-use flock::ipc::registry::{self, WorldRecord};
-use flock::ipc::{signal, RunName};
+use flock_transport::registry::{self, WorldRecord};
+use flock_transport::{signal, RunName};
 use std::path::PathBuf;
 use std::time::Duration;
 use world::dispatch::{self, Window};
@@ -56,7 +56,7 @@ pub struct RunArgs {
     #[arg(long)]
     allow_disconnected: bool,
     /// Seconds to wait for every agent and the leader to appear.
-    #[arg(long, default_value_t = 60.0, value_parser = flock::cli::seconds)]
+    #[arg(long, default_value_t = 60.0, value_parser = flock_transport::cli::seconds)]
     startup_timeout: f64,
     /// Draw the figures into <out>/figures/ at the end.
     #[arg(long)]
@@ -126,7 +126,7 @@ fn parse_lost(s: &str) -> Result<LostPolicy, String> {
 /// `--margin-ms`: a number of milliseconds, at most a minute (the period
 /// it must stay below is checked against the scenario).
 fn margin_ms(s: &str) -> Result<f64, String> {
-    let v = flock::cli::millis(s)?;
+    let v = flock_transport::cli::millis(s)?;
     if v > MAX_MARGIN_MS {
         return Err(format!(
             "{v} ms is not a margin within a control period (at most {MAX_MARGIN_MS} ms)"
@@ -146,7 +146,7 @@ fn max_gb(s: &str) -> Result<f64, String> {
 }
 
 pub fn run_cmd(a: RunArgs) -> Result<i32> {
-    let scenario = flock::Scenario::load(&a.scenario)?;
+    let scenario = flock_transport::load_scenario(&a.scenario)?;
     if let Some(problem) = scenario.initial_graph_problem() {
         if a.allow_disconnected {
             eprintln!("warning: {}: {problem}", a.scenario.display());
@@ -208,7 +208,7 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
     });
     if record.is_some() {
         if let Some(pid) = registry::live_world_pid(&run_name) {
-            return Err(flock::ipc::IpcError::Refused(format!(
+            return Err(flock_transport::IpcError::Refused(format!(
                 "a world of run `{run_name}` is already running (pid {pid}); give this run another name with --run"
             ))
             .into());
@@ -245,7 +245,7 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
     }
     if a.mode.is_some() {
         // what dead worlds of any run left in shared memory
-        let cleaned = flock::ipc::cleanup::clean_dead_runs();
+        let cleaned = flock_transport::cleanup::clean_dead_runs();
         if !cleaned.is_empty() && !a.quiet {
             eprintln!(
                 "world: removed what dead processes of earlier runs left in shared memory ({} items)",

@@ -420,10 +420,13 @@ impl Sweep {
     /// before anything runs.
     pub fn new(args: &SweepArgs) -> Result<Self> {
         let path = &args.scenario;
-        let text =
-            flock::textfile::read_regular(path, flock::textfile::MAX_INPUT_BYTES).map_err(|e| {
-                crate::exit::BadInput(format!("cannot read scenario file {}: {e}", path.display()))
-            })?;
+        let text = flock_transport::textfile::read_regular(
+            path,
+            flock_transport::textfile::MAX_INPUT_BYTES,
+        )
+        .map_err(|e| {
+            crate::exit::BadInput(format!("cannot read scenario file {}: {e}", path.display()))
+        })?;
         let base: DocumentMut = text
             .parse()
             .map_err(|e| anyhow!("{}: {e}", path.display()))?;

@@ -826,11 +826,11 @@ fn the_world_binary_refuses_every_broken_scenario_with_exit_2_and_runs_nothing()
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(t.elapsed() < Duration::from_secs(10));
     assert!(!out.exists());
-    let r = flock::ipc::RunName::new(&run).unwrap();
-    assert!(!flock::ipc::registry::run_dir(&r)
+    let r = flock_transport::RunName::new(&run).unwrap();
+    assert!(!flock_transport::registry::run_dir(&r)
         .join("world.json")
         .exists());
-    assert!(flock::ipc::cleanup::leftovers(&r).is_empty());
+    assert!(flock_transport::cleanup::leftovers(&r).is_empty());
 }
 
 #[test]
@@ -1224,11 +1224,11 @@ fn unwritable_output_is_reported_before_the_run_starts() {
             t.elapsed() < Duration::from_secs(10),
             "it waited for the agents"
         );
-        let r = flock::ipc::RunName::new(&run).unwrap();
-        assert!(!flock::ipc::registry::run_dir(&r)
+        let r = flock_transport::RunName::new(&run).unwrap();
+        assert!(!flock_transport::registry::run_dir(&r)
             .join("world.json")
             .exists());
-        assert!(flock::ipc::cleanup::leftovers(&r).is_empty());
+        assert!(flock_transport::cleanup::leftovers(&r).is_empty());
     }
     assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
 }

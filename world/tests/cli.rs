@@ -223,7 +223,7 @@ fn generated_lattice_scenario_runs() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let sc = flock::Scenario::load(&file).unwrap();
+    let sc = flock_transport::load_scenario(&file).unwrap();
     assert_eq!(sc.n(), 50);
     assert_eq!(sc.obstacles.len(), 2);
     // the same seed gives the same file, another seed other headings
@@ -256,9 +256,9 @@ fn generated_lattice_scenario_runs() {
         std::fs::read(&again).unwrap(),
         "seed 3 twice: two different files"
     );
-    let sc_again = flock::Scenario::load(&again).unwrap();
+    let sc_again = flock_transport::load_scenario(&again).unwrap();
     assert_eq!(sc.initial, sc_again.initial);
-    let other = flock::Scenario::load(&generate("4", "lat-seed4.toml")).unwrap();
+    let other = flock_transport::load_scenario(&generate("4", "lat-seed4.toml")).unwrap();
     assert_eq!(other.n(), 50);
     let differ = sc
         .initial

@@ -91,7 +91,7 @@ fn the_guard_survives_group_signals_holds_the_lock_and_mends_a_torn_write() {
     }
     std::thread::sleep(Duration::from_millis(200));
     assert!(
-        flock::ipc::registry::pid_alive(pid),
+        flock_transport::registry::pid_alive(pid),
         "the guard died of a signal"
     );
     assert!(!lock_free(&probe), "the guard does not hold the lock");

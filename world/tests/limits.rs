@@ -273,7 +273,8 @@ fn a_fifo_or_dev_zero_as_the_scenario_is_refused_at_once() {
     // a file over the size limit
     let big = tmp.0.join("big.toml");
     let f = std::fs::File::create(&big).unwrap();
-    f.set_len(flock::textfile::MAX_INPUT_BYTES + 1).unwrap();
+    f.set_len(flock_transport::textfile::MAX_INPUT_BYTES + 1)
+        .unwrap();
     let o = output_within(world().arg("info").arg(&big), Duration::from_secs(20));
     assert_eq!(o.status.code(), Some(2));
     assert!(

@@ -1,16 +1,12 @@
 //! What a robot's sensors report about another body: a robot, the virtual
 //! leader or a β-agent look the same (SPEC §2).
 
-use iceoryx2::prelude::ZeroCopySend;
-
 /// Position p, heading θ and pseudo-velocities (v, ω) of a sensed body.
 ///
-/// Plain `#[repr(C)]` data: it is sent as is, zero-copy, inside neighbourhood
-/// messages, so that an agent process and the in-process engine feed the
-/// control law the very same bits.
-#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::Body::v1")]
-#[repr(C)]
+/// Plain data: the transport's wire body (`flock_transport::msg::WireBody`)
+/// carries these very bits, so that an agent process and the in-process
+/// engine feed the control law the same numbers.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Body {
     pub p: [f64; 2],
     pub theta: f64,

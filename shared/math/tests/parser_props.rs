@@ -11,7 +11,7 @@ use std::path::Path;
 fn thesis(name: &str) -> String {
     std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
+            .join("../../scenarios")
             .join(name),
     )
     .unwrap()

@@ -150,7 +150,8 @@ mod tests {
     #[test]
     fn pinned_iceoryx2_version_matches_the_lock_file() {
         let lock =
-            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../Cargo.lock")).unwrap();
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../Cargo.lock"))
+                .unwrap();
         let pos = lock
             .find("name = \"iceoryx2\"\n")
             .expect("iceoryx2 in Cargo.lock");

@@ -1,6 +1,10 @@
-//! The plumbing between the world, the agents and the leader over iceoryx2:
-//! one configuration, the service names of a run, the ports of each kind of
-//! process, the run registry and the clean-up of what dead processes leave.
+//! The flocking simulator's transport: everything the processes need that
+//! the mathematics (`flock`) must not touch. The plumbing between the world,
+//! the agents and the leader over iceoryx2 (messages and their layout, one
+//! configuration, the service names of a run, the ports of each kind of
+//! process, the serve loop of agents and the leader, the run registry and
+//! the clean-up of what dead processes leave), signals, the monotonic clock,
+//! the exit codes of every command, and reading input files.
 //!
 //! Services of run `R` whose world process has pid `P` (all created by the
 //! world, sized for the scenario's N; agents and the leader only open them,
@@ -8,7 +12,7 @@
 //!
 //! | service | pattern | from → to |
 //! |---|---|---|
-//! | `flock/R/wP/nbhd/<id>` | publish-subscribe `[Body]` + [`NeighbourhoodHeader`] | world → agent id |
+//! | `flock/R/wP/nbhd/<id>` | publish-subscribe `[WireBody]` + [`NeighbourhoodHeader`] | world → agent id |
 //! | `flock/R/wP/wake/<id>` | event | world → agent id |
 //! | `flock/R/wP/torque/<id>` | publish-subscribe [`TorqueMsg`] | agent id → world |
 //! | `flock/R/wP/ready` | event, event id = sender id (0 = leader) | agents, leader → world |
@@ -25,12 +29,20 @@
 //! [`LeaderMsg`]: crate::msg::LeaderMsg
 
 pub mod cleanup;
+pub mod cli;
+pub mod clock;
 pub mod config;
+pub mod exit;
+pub mod msg;
 pub mod ports;
 pub mod registry;
+pub mod scenario_file;
+pub mod serve;
 pub mod signal;
+pub mod textfile;
 
 pub use config::{node, run_config, RunName, ICEORYX2_VERSION};
+pub use scenario_file::load_scenario;
 
 /// Why an agent or the leader stopped serving its world.
 #[derive(Debug, PartialEq, Eq)]

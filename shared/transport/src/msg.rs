@@ -12,10 +12,10 @@
 //! changes: a test pins every field's offset, so that a change that keeps
 //! size and alignment (fields swapped) cannot go unnoticed either.
 
-use crate::body::Body;
-use crate::control::{Gains, Law, LookaheadLinks, Safeguard};
-use crate::params::RobotParams;
-use crate::potential::{Apf, Apf1Argument};
+use flock::body::Body;
+use flock::control::{Gains, Law, LookaheadLinks, Safeguard};
+use flock::params::RobotParams;
+use flock::potential::{Apf, Apf1Argument};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layouts below.
@@ -38,34 +38,41 @@ pub mod command {
     pub const STOP: u32 = 1;
 }
 
-/// CLOCK_MONOTONIC in nanoseconds (shared by the processes of one host).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the timespec we own.
-    unsafe {
-        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-    }
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+/// The monotonic clock lived here before `clock`: callers keep their path.
+pub use crate::clock::{monotonic_ns, sleep_until_ns};
+
+/// A sensed body on the wire: [`flock::body::Body`]'s fields, bit for bit,
+/// as plain `#[repr(C)]` data that iceoryx2 sends zero-copy (the math crate
+/// knows nothing of iceoryx2; this type converts from and to it).
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::Body::v1")]
+#[repr(C)]
+pub struct WireBody {
+    pub p: [f64; 2],
+    pub theta: f64,
+    pub v: f64,
+    pub omega: f64,
 }
 
-/// Sleeps until CLOCK_MONOTONIC reaches `t` \[ns\] (an absolute deadline,
-/// so periods do not drift); returns early only on a signal.
-pub fn sleep_until_ns(t: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: an absolute sleep on CLOCK_MONOTONIC with a timespec we own.
-    unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        );
+impl From<Body> for WireBody {
+    fn from(b: Body) -> Self {
+        Self {
+            p: b.p,
+            theta: b.theta,
+            v: b.v,
+            omega: b.omega,
+        }
+    }
+}
+
+impl From<WireBody> for Body {
+    fn from(w: WireBody) -> Self {
+        Self {
+            p: w.p,
+            theta: w.theta,
+            v: w.v,
+            omega: w.omega,
+        }
     }
 }
 
@@ -237,12 +244,12 @@ pub struct NeighbourhoodHeader {
     /// Simulated time t_k \[s\].
     pub t: f64,
     /// The robot's own state.
-    pub own: Body,
+    pub own: WireBody,
     /// Leader broadcast p_0 (valid when `has_leader_broadcast` ≠ 0).
     pub leader_broadcast: [f64; 2],
     pub has_leader_broadcast: u32,
     /// How many neighbours, at the end of the payload, act by their
-    /// repulsion only ([`crate::control::View::repulsive`]).
+    /// repulsion only ([`flock::control::View::repulsive`]).
     pub repulsive: u32,
     /// How many neighbours, at the start of the payload, are linked robots.
     pub links: u32,
@@ -299,7 +306,7 @@ pub struct LeaderMsg {
     pub sender: u32,
     /// The leader's process id.
     pub pid: u32,
-    pub state: Body,
+    pub state: WireBody,
     pub t_publish_ns: u64,
 }
 
@@ -329,7 +336,7 @@ pub mod refusal {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::potential::Apf2Bound;
+    use flock::potential::Apf2Bound;
 
     /// `Type(size/align): field@offset …` of a message type.
     macro_rules! layout {
@@ -353,7 +360,7 @@ mod tests {
     fn the_message_layouts_are_those_of_version_3() {
         assert_eq!(MESSAGE_VERSION, 3);
         let now = [
-            layout!(Body; p, theta, v, omega),
+            layout!(WireBody; p, theta, v, omega),
             layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, lookahead_links, apf, gains, epsilon, params,
                 max_acceleration, max_degree, max_velocity, h, lookahead_margin),
             layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
@@ -365,7 +372,7 @@ mod tests {
             layout!(RefusalMsg; id, pid, reason, _pad, t_publish_ns),
         ];
         let pinned = [
-            "Body(40/8): p@0 theta@16 v@24 omega@32",
+            "WireBody(40/8): p@0 theta@16 v@24 omega@32",
             "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 lookahead_links@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
             "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 _pad@108 law@112",
             "TorqueMsg(80/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 _pad@76",
@@ -418,10 +425,35 @@ mod tests {
         assert!(WireLaw::default().to_law().is_none());
     }
 
+    /// A body crosses the wire to the bit: signed zeros, subnormals,
+    /// infinities and NaN payloads included (the agents must see what the
+    /// in-process engine sees).
     #[test]
-    fn monotonic_clock_advances() {
-        let a = monotonic_ns();
-        let b = monotonic_ns();
-        assert!(b >= a && a > 0);
+    fn bodies_cross_the_wire_bit_for_bit() {
+        let odd = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE / 3.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::from_bits(0x7ff8_0000_dead_beef),
+            0.1 + 0.2,
+            -1e300,
+        ];
+        let bits = |b: &Body| [b.p[0], b.p[1], b.theta, b.v, b.omega].map(f64::to_bits);
+        for (i, &x) in odd.iter().enumerate() {
+            let b = Body {
+                p: [x, odd[(i + 1) % odd.len()]],
+                theta: odd[(i + 2) % odd.len()],
+                v: odd[(i + 3) % odd.len()],
+                omega: odd[(i + 4) % odd.len()],
+            };
+            let w = WireBody::from(b);
+            assert_eq!(
+                [w.p[0], w.p[1], w.theta, w.v, w.omega].map(f64::to_bits),
+                bits(&b)
+            );
+            assert_eq!(bits(&Body::from(w)), bits(&b));
+        }
     }
 }

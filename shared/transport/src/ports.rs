@@ -3,10 +3,12 @@
 use super::cleanup::cleanup_dead_nodes;
 use super::config::{node, RunName};
 use super::{iox, IpcError};
-use crate::body::Body;
+use crate::msg::WireBody;
 use crate::msg::{
-    monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, LEADER_ID,
+    monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, HELLO_STEP,
+    LEADER_ID,
 };
+use flock::body::Body;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -19,7 +21,7 @@ use iceoryx2::service::builder::publish_subscribe::{
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::time::{Duration, Instant};
 
-pub type NbService = publish_subscribe::PortFactory<ipc::Service, [Body], NeighbourhoodHeader>;
+pub type NbService = publish_subscribe::PortFactory<ipc::Service, [WireBody], NeighbourhoodHeader>;
 pub type TorqueService = publish_subscribe::PortFactory<ipc::Service, TorqueMsg, ()>;
 pub type LeaderRequestService = publish_subscribe::PortFactory<ipc::Service, LeaderRequest, ()>;
 pub type LeaderStateService = publish_subscribe::PortFactory<ipc::Service, LeaderMsg, ()>;
@@ -126,13 +128,15 @@ fn wake_service(
 
 /// The world's end of one agent.
 pub struct AgentLink {
-    pub id: u32,
-    pub nbhd: NbService,
-    pub nbhd_pub: Publisher<ipc::Service, [Body], NeighbourhoodHeader>,
-    pub wake: EventService,
-    pub wake_notifier: Notifier<ipc::Service>,
-    pub torque: TorqueService,
-    pub torque_sub: Subscriber<ipc::Service, TorqueMsg, ()>,
+    id: u32,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    nbhd: NbService,
+    nbhd_pub: Publisher<ipc::Service, [WireBody], NeighbourhoodHeader>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    wake: EventService,
+    wake_notifier: Notifier<ipc::Service>,
+    torque: TorqueService,
+    torque_sub: Subscriber<ipc::Service, TorqueMsg, ()>,
 }
 
 impl AgentLink {
@@ -144,12 +148,14 @@ impl AgentLink {
 
 /// The world's end of the leader.
 pub struct LeaderLink {
-    pub request: LeaderRequestService,
-    pub request_pub: Publisher<ipc::Service, LeaderRequest, ()>,
-    pub wake: EventService,
-    pub wake_notifier: Notifier<ipc::Service>,
-    pub state: LeaderStateService,
-    pub state_sub: Subscriber<ipc::Service, LeaderMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    request: LeaderRequestService,
+    request_pub: Publisher<ipc::Service, LeaderRequest, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    wake: EventService,
+    wake_notifier: Notifier<ipc::Service>,
+    state: LeaderStateService,
+    state_sub: Subscriber<ipc::Service, LeaderMsg, ()>,
 }
 
 impl LeaderLink {
@@ -160,16 +166,19 @@ impl LeaderLink {
 
 /// Every port of the world process.
 pub struct WorldPorts {
-    pub run: RunName,
-    pub ready: EventService,
-    pub ready_listener: Listener<ipc::Service>,
-    pub agents: Vec<AgentLink>,
-    pub leader: Option<LeaderLink>,
+    run: RunName,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    ready: EventService,
+    ready_listener: Listener<ipc::Service>,
+    agents: Vec<AgentLink>,
+    leader: Option<LeaderLink>,
     /// Event id that the ready service sends when a dead notifier is cleaned up.
-    pub dead_event: usize,
-    pub refusals: RefusalService,
-    pub refusals_sub: Subscriber<ipc::Service, RefusalMsg, ()>,
-    pub node: Node<ipc::Service>,
+    dead_event: usize,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    refusals: RefusalService,
+    refusals_sub: Subscriber<ipc::Service, RefusalMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    node: Node<ipc::Service>,
 }
 
 impl WorldPorts {
@@ -284,7 +293,7 @@ impl WorldPorts {
             MessagingPattern::PublishSubscribe,
             || {
                 node.service_builder(&sname(&nb_name).map_err(|e| e.to_string())?)
-                    .publish_subscribe::<[Body]>()
+                    .publish_subscribe::<[WireBody]>()
                     .user_header::<NeighbourhoodHeader>()
                     .max_publishers(1)
                     .max_subscribers(SPARE)
@@ -372,7 +381,7 @@ impl WorldPorts {
             .loan_slice_uninit(bodies.len())
             .map_err(iox("loan of a neighbourhood"))?;
         *s.user_header_mut() = header;
-        s.write_from_slice(bodies)
+        s.write_from_fn(|i| WireBody::from(bodies[i]))
             .send()
             .map_err(iox("send of a neighbourhood"))?;
         link.wake_notifier
@@ -437,6 +446,32 @@ impl WorldPorts {
 
     pub fn leader_present(&self) -> bool {
         self.leader.as_ref().is_none_or(|l| l.present())
+    }
+
+    /// The run these ports serve.
+    pub fn run(&self) -> &RunName {
+        &self.run
+    }
+
+    /// The ready event id that means "a dead notifier was cleaned up".
+    pub fn dead_event(&self) -> usize {
+        self.dead_event
+    }
+
+    /// The run has a leader process (its scenario has a `[leader]`).
+    pub fn has_leader(&self) -> bool {
+        self.leader.is_some()
+    }
+
+    /// All of agent `a`'s ports are there (`a` indexes the ids given to
+    /// [`WorldPorts::create`]).
+    pub fn agent_present(&self, a: usize) -> bool {
+        self.agents[a].present()
+    }
+
+    /// The robot id of agent `a`.
+    pub fn agent_id(&self, a: usize) -> u32 {
+        self.agents[a].id
     }
 }
 
@@ -546,13 +581,15 @@ fn classify_event(e: &EventOpenError) -> Retry {
 
 /// Every port of an agent process.
 pub struct AgentPorts {
-    pub id: u32,
-    pub nbhd_sub: Subscriber<ipc::Service, [Body], NeighbourhoodHeader>,
-    pub wake_listener: Listener<ipc::Service>,
-    pub ready_notifier: Notifier<ipc::Service>,
-    pub torque_pub: Publisher<ipc::Service, TorqueMsg, ()>,
-    pub torque: TorqueService,
-    pub node: Node<ipc::Service>,
+    id: u32,
+    nbhd_sub: Subscriber<ipc::Service, [WireBody], NeighbourhoodHeader>,
+    wake_listener: Listener<ipc::Service>,
+    ready_notifier: Notifier<ipc::Service>,
+    torque_pub: Publisher<ipc::Service, TorqueMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    torque: TorqueService,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    node: Node<ipc::Service>,
 }
 
 impl AgentPorts {
@@ -578,7 +615,7 @@ impl AgentPorts {
             stop,
             || {
                 node.service_builder(&nb)
-                    .publish_subscribe::<[Body]>()
+                    .publish_subscribe::<[WireBody]>()
                     .user_header::<NeighbourhoodHeader>()
                     .open()
             },
@@ -654,6 +691,67 @@ impl AgentPorts {
     }
 }
 
+impl AgentPorts {
+    /// The robot this process serves.
+    pub fn id(&self) -> u32 {
+        self.id
+    }
+
+    /// Says "I am here, with this pid" (the world takes a restarted agent
+    /// back on it).
+    pub fn send_hello(&self) -> Result<(), IpcError> {
+        self.send_torque(TorqueMsg {
+            step: HELLO_STEP,
+            sender: self.id,
+            pid: std::process::id(),
+            t_publish_ns: monotonic_ns(),
+            ..Default::default()
+        })
+    }
+
+    /// Waits up to `timeout` for the world's wake-up (a signal ends it early).
+    pub fn wait_wake(&self, timeout: Duration) -> Result<(), IpcError> {
+        wait_events(
+            &self.wake_listener,
+            timeout,
+            |_| {},
+            "waiting for a neighbourhood",
+        )
+    }
+
+    /// The newest neighbourhood waiting (older ones are dropped: only the
+    /// newest matters): its header, its bodies copied into `bodies`.
+    pub fn newest_neighbourhood(
+        &self,
+        bodies: &mut Vec<Body>,
+    ) -> Result<Option<NeighbourhoodHeader>, IpcError> {
+        let mut newest = None;
+        while let Some(s) = self
+            .nbhd_sub
+            .receive()
+            .map_err(iox("receiving a neighbourhood"))?
+        {
+            newest = Some(s);
+        }
+        Ok(newest.map(|s| {
+            bodies.clear();
+            bodies.extend(s.payload().iter().map(|&w| Body::from(w)));
+            *s.user_header()
+        }))
+    }
+
+    /// Publishes a torque and tells the world.
+    pub fn send_torque(&self, msg: TorqueMsg) -> Result<(), IpcError> {
+        self.torque_pub
+            .send_copy(msg)
+            .map_err(iox("sending a torque"))?;
+        self.ready_notifier
+            .notify()
+            .map_err(iox("notifying the world"))?;
+        Ok(())
+    }
+}
+
 /// How long a process taking over a robot (or the leader) keeps trying
 /// while the only other holder of the slot is a dead node.
 const CLAIM_PATIENCE: Duration = Duration::from_secs(3);
@@ -673,7 +771,7 @@ fn claim<T, E>(run: &RunName, who: &str, mut create: impl FnMut() -> Result<T, E
             return Some(p);
         }
         // this process's own node has the name too
-        let others = crate::ipc::cleanup::live_nodes(run)
+        let others = crate::cleanup::live_nodes(run)
             .iter()
             .filter(|n| **n == name)
             .count()
@@ -721,11 +819,12 @@ pub fn report_refusal(run: &RunName, world_pid: u32, id: u32, reason: u32) {
 
 /// Every port of the leader process.
 pub struct LeaderPorts {
-    pub request_sub: Subscriber<ipc::Service, LeaderRequest, ()>,
-    pub wake_listener: Listener<ipc::Service>,
-    pub ready_notifier: Notifier<ipc::Service>,
-    pub state_pub: Publisher<ipc::Service, LeaderMsg, ()>,
-    pub node: Node<ipc::Service>,
+    request_sub: Subscriber<ipc::Service, LeaderRequest, ()>,
+    wake_listener: Listener<ipc::Service>,
+    ready_notifier: Notifier<ipc::Service>,
+    state_pub: Publisher<ipc::Service, LeaderMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    node: Node<ipc::Service>,
 }
 
 impl LeaderPorts {
@@ -804,5 +903,50 @@ impl LeaderPorts {
             state_pub,
             node,
         })
+    }
+
+    /// Says "I am here, with this pid" before the world asks anything.
+    pub fn send_hello(&self) -> Result<(), IpcError> {
+        self.send_state(LeaderMsg {
+            step: HELLO_STEP,
+            sender: LEADER_ID,
+            pid: std::process::id(),
+            t_publish_ns: monotonic_ns(),
+            ..Default::default()
+        })
+    }
+
+    /// Waits up to `timeout` for the world's wake-up (a signal ends it early).
+    pub fn wait_wake(&self, timeout: Duration) -> Result<(), IpcError> {
+        wait_events(
+            &self.wake_listener,
+            timeout,
+            |_| {},
+            "waiting for a request",
+        )
+    }
+
+    /// The newest request waiting (older ones are dropped).
+    pub fn newest_request(&self) -> Result<Option<LeaderRequest>, IpcError> {
+        let mut newest = None;
+        while let Some(s) = self
+            .request_sub
+            .receive()
+            .map_err(iox("receiving a request"))?
+        {
+            newest = Some(*s.payload());
+        }
+        Ok(newest)
+    }
+
+    /// Publishes the leader's state and tells the world.
+    pub fn send_state(&self, msg: LeaderMsg) -> Result<(), IpcError> {
+        self.state_pub
+            .send_copy(msg)
+            .map_err(iox("sending the leader's state"))?;
+        self.ready_notifier
+            .notify()
+            .map_err(iox("notifying the world"))?;
+        Ok(())
     }
 }

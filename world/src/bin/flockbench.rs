@@ -12,8 +12,8 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
-use flock::ipc::{self as fipc, RunName};
-use flock::msg::{monotonic_ns, sleep_until_ns};
+use flock_transport::msg::{monotonic_ns, sleep_until_ns};
+use flock_transport::{self as fipc, RunName};
 use iceoryx2::prelude::*;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};

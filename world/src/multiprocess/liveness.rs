@@ -6,9 +6,9 @@
 use super::{LostPolicy, MultiProcess, FULL_CHECK_EVERY};
 use crate::engine::World;
 use anyhow::Result;
-use flock::ipc::cleanup::cleanup_dead_nodes;
-use flock::ipc::registry::pid_alive;
 use flock::model::{brake_torque, Torque};
+use flock_transport::cleanup::cleanup_dead_nodes;
+use flock_transport::registry::pid_alive;
 use std::time::Instant;
 
 impl MultiProcess {
@@ -50,7 +50,7 @@ impl MultiProcess {
             .agents
             .iter()
             .any(|ag| ag.alive && !ag.answered && ag.pid.is_none())
-            || (self.ports.leader.is_some() && self.leader_alive && self.leader_pid.is_none());
+            || (self.ports.has_leader() && self.leader_alive && self.leader_pid.is_none());
         let full = want_full && unknown && self.last_full_check.elapsed() >= FULL_CHECK_EVERY;
         if full {
             self.last_full_check = Instant::now();
@@ -60,7 +60,7 @@ impl MultiProcess {
                     let named = dead
                         .iter()
                         .any(|n| n.ends_with(&format!("/agent-{}", ag.id)));
-                    if named || !self.ports.agents[a].present() {
+                    if named || !self.ports.agent_present(a) {
                         lost.push(a);
                     }
                 }
@@ -72,7 +72,7 @@ impl MultiProcess {
         }
         let leader_dead = self.leader_pid.is_some_and(|p| !pid_alive(p))
             || (full && !self.ports.leader_present());
-        if self.ports.leader.is_some() && self.leader_alive && leader_dead {
+        if self.ports.has_leader() && self.leader_alive && leader_dead {
             self.leader_alive = false;
             self.event(
                 w,

@@ -114,7 +114,7 @@ impl FolderLock {
                     lock.created = false;
                     // its world is dead: the lock is its write guard's,
                     // which lets go once the folder is mended
-                    let dead = pid.filter(|&p| !flock::ipc::registry::pid_alive(p));
+                    let dead = pid.filter(|&p| !flock_transport::registry::pid_alive(p));
                     match dead {
                         Some(_) if lock.wait_for_lock(GUARD_WAIT) => {}
                         Some(pid) => {
@@ -134,7 +134,7 @@ impl FolderLock {
                 } else if let Some(p) =
                     // no flock here (some network file systems): the pid decides
                     pid.filter(|&p| {
-                        p != std::process::id() && flock::ipc::registry::pid_alive(p)
+                        p != std::process::id() && flock_transport::registry::pid_alive(p)
                     })
                 {
                     lock.created = false;

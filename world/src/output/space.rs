@@ -153,7 +153,7 @@ mod tests {
 
     #[test]
     fn the_estimate_follows_steps_robots_format_and_every() {
-        let sc = flock::Scenario::load(
+        let sc = flock_transport::load_scenario(
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch7.toml"),
         )
         .unwrap();

@@ -266,7 +266,7 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
         None => Some(dir.join("scenario.toml")).filter(|p| p.is_file()),
     };
     let scenario = match &scenario_path {
-        Some(p) => Some(flock::Scenario::load(p)?),
+        Some(p) => Some(flock_transport::load_scenario(p)?),
         None => None,
     };
 

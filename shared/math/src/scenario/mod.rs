@@ -365,17 +365,6 @@ pub enum ScenarioError {
 }
 
 impl Scenario {
-    /// Reads, parses and validates a scenario file.
-    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = crate::textfile::read_regular(path, crate::textfile::MAX_INPUT_BYTES).map_err(
-            |err| ScenarioError::Io {
-                path: path.to_owned(),
-                err,
-            },
-        )?;
-        Self::from_str(&text, path)
-    }
-
     /// Parses and validates scenario text; `path` names it in errors.
     pub fn from_str(text: &str, path: &Path) -> Result<Self, ScenarioError> {
         let file: ScenarioFile = toml::from_str(text).map_err(|e| {

@@ -14,7 +14,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeCreateError, PublishSubscribeOpenError,
 };
@@ -39,30 +39,49 @@ fn sname(s: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(s).map_err(iox(format!("service name {s}")))
 }
 
-/// Creates a service, replacing a stale one a killed world left behind
-/// (iceoryx2 #1584) and retrying while a clean-up runs elsewhere (#1578).
-fn create_with_retry<T>(
+/// An iceoryx2 error of creating a service, told apart by its variant
+/// (never by its text).
+trait CreateError: std::fmt::Debug {
+    /// The service exists already (the remains of a dead world).
+    fn already_exists(&self) -> bool;
+}
+
+impl CreateError for PublishSubscribeCreateError {
+    fn already_exists(&self) -> bool {
+        matches!(self, PublishSubscribeCreateError::AlreadyExists)
+    }
+}
+
+impl CreateError for EventCreateError {
+    fn already_exists(&self) -> bool {
+        matches!(self, EventCreateError::AlreadyExists)
+    }
+}
+
+/// Creates the service `name`, replacing a stale one a killed world left
+/// behind (iceoryx2 #1584) and retrying while a clean-up runs elsewhere
+/// (#1578).
+fn create_with_retry<T, E: CreateError>(
     node: &Node<ipc::Service>,
     run: &RunName,
     name: &str,
     pattern: MessagingPattern,
-    mut make: impl FnMut() -> Result<T, String>,
-    already_exists: impl Fn(&str) -> bool,
+    mut make: impl FnMut(&ServiceName) -> Result<T, E>,
 ) -> Result<T, IpcError> {
+    let service = sname(name)?;
     let mut last = String::new();
     for attempt in 0..20 {
-        match make() {
+        match make(&service) {
             Ok(s) => return Ok(s),
             Err(e) => {
-                if already_exists(&e) {
+                if e.already_exists() {
                     cleanup_dead_nodes(run);
-                    let n = sname(name)?;
                     // SAFETY: only the world creates these services, and the
                     // registry guarantees one live world per run name; what
                     // exists now is the remains of a dead one.
-                    let _ = unsafe { node.force_remove_service(&n, pattern) };
+                    let _ = unsafe { node.force_remove_service(&service, pattern) };
                 }
-                last = e;
+                last = format!("{e:?}");
                 std::thread::sleep(Duration::from_millis(5 * (attempt + 1)));
             }
         }
@@ -80,26 +99,18 @@ fn plain_service<T: std::fmt::Debug + ZeroCopySend>(
     name: &str,
     buffer: usize,
 ) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
-    create_with_retry(
-        node,
-        run,
-        name,
-        MessagingPattern::PublishSubscribe,
-        || {
-            node.service_builder(&sname(name).map_err(|e| e.to_string())?)
-                .publish_subscribe::<T>()
-                // one live publisher: a second process for the same end is refused
-                .max_publishers(1)
-                .max_subscribers(SPARE)
-                .max_nodes(2 * SPARE)
-                .subscriber_max_buffer_size(buffer)
-                .history_size(0)
-                .enable_safe_overflow(true)
-                .create()
-                .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
-        },
-        |e| e.contains("AlreadyExists"),
-    )
+    create_with_retry(node, run, name, MessagingPattern::PublishSubscribe, |n| {
+        node.service_builder(n)
+            .publish_subscribe::<T>()
+            // one live publisher: a second process for the same end is refused
+            .max_publishers(1)
+            .max_subscribers(SPARE)
+            .max_nodes(2 * SPARE)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .create()
+    })
 }
 
 /// A wake-up event service between the world and one process.
@@ -108,22 +119,14 @@ fn wake_service(
     run: &RunName,
     name: &str,
 ) -> Result<EventService, IpcError> {
-    create_with_retry(
-        node,
-        run,
-        name,
-        MessagingPattern::Event,
-        || {
-            node.service_builder(&sname(name).map_err(|e| e.to_string())?)
-                .event()
-                .max_notifiers(SPARE)
-                .max_listeners(SPARE)
-                .max_nodes(2 * SPARE)
-                .create()
-                .map_err(|e| format!("{e:?}"))
-        },
-        |e| e.contains("AlreadyExists"),
-    )
+    create_with_retry(node, run, name, MessagingPattern::Event, |n| {
+        node.service_builder(n)
+            .event()
+            .max_notifiers(SPARE)
+            .max_listeners(SPARE)
+            .max_nodes(2 * SPARE)
+            .create()
+    })
 }
 
 /// The world's end of one agent.
@@ -198,24 +201,16 @@ impl WorldPorts {
         let dead_event = max_id + 1;
         let senders = n + 1;
         let ready_name = run.world_service(pid, "ready");
-        let ready = create_with_retry(
-            &node,
-            run,
-            &ready_name,
-            MessagingPattern::Event,
-            || {
-                node.service_builder(&sname(&ready_name).map_err(|e| e.to_string())?)
-                    .event()
-                    .max_notifiers(SPARE * senders)
-                    .max_listeners(SPARE)
-                    .max_nodes(SPARE * senders + SPARE)
-                    .event_id_max_value(dead_event.max(255))
-                    .notifier_dead_event(EventId::new(dead_event))
-                    .create()
-                    .map_err(|e| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let ready = create_with_retry(&node, run, &ready_name, MessagingPattern::Event, |n| {
+            node.service_builder(n)
+                .event()
+                .max_notifiers(SPARE * senders)
+                .max_listeners(SPARE)
+                .max_nodes(SPARE * senders + SPARE)
+                .event_id_max_value(dead_event.max(255))
+                .notifier_dead_event(EventId::new(dead_event))
+                .create()
+        })?;
         let ready_listener = ready
             .listener_builder()
             .create()
@@ -235,8 +230,8 @@ impl WorldPorts {
             run,
             &rf_name,
             MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&rf_name).map_err(|e| e.to_string())?)
+            |n| {
+                node.service_builder(n)
                     .publish_subscribe::<RefusalMsg>()
                     .max_publishers(REFUSERS)
                     .max_subscribers(SPARE)
@@ -245,9 +240,7 @@ impl WorldPorts {
                     .history_size(0)
                     .enable_safe_overflow(true)
                     .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
             },
-            |e| e.contains("AlreadyExists"),
         )?;
         let refusals_sub = refusals
             .subscriber_builder()
@@ -291,8 +284,8 @@ impl WorldPorts {
             run,
             &nb_name,
             MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&nb_name).map_err(|e| e.to_string())?)
+            |n| {
+                node.service_builder(n)
                     .publish_subscribe::<[WireBody]>()
                     .user_header::<NeighbourhoodHeader>()
                     .max_publishers(1)
@@ -302,9 +295,7 @@ impl WorldPorts {
                     .history_size(0)
                     .enable_safe_overflow(true)
                     .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
             },
-            |e| e.contains("AlreadyExists"),
         )?;
         let nbhd_pub = nbhd
             .publisher_builder()
@@ -561,21 +552,16 @@ fn classify_pubsub(e: &PublishSubscribeOpenError) -> Retry {
 fn classify_event(e: &EventOpenError) -> Retry {
     use EventOpenError as E;
     match e {
-        E::IncompatibleMessagingPattern | E::IncompatibleAttributes => Retry::Incompatible,
-        E::DoesNotExist
-        | E::ServiceInCorruptedState
-        | E::InsufficientPermissions
-        | E::Interrupt => Retry::Again,
-        _ => {
-            // the remaining variants (marked for destruction, hangs in
-            // creation, …) pass while the world sets up or cleans up
-            let s = format!("{e:?}");
-            if s.contains("Incompatible") {
-                Retry::Incompatible
-            } else {
-                Retry::Again
-            }
-        }
+        E::IncompatibleMessagingPattern
+        | E::IncompatibleAttributes
+        | E::IncompatibleDeadline
+        | E::IncompatibleNotifierCreatedEvent
+        | E::IncompatibleNotifierDroppedEvent
+        | E::IncompatibleNotifierDeadEvent => Retry::Incompatible,
+        // the remaining variants (marked for destruction, hangs in
+        // creation, sizes of a world still setting up, …) pass while the
+        // world sets up or cleans up
+        _ => Retry::Again,
     }
 }
 
@@ -948,5 +934,43 @@ impl LeaderPorts {
             .notify()
             .map_err(iox("notifying the world"))?;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn create_errors_are_told_apart_by_variant() {
+        assert!(PublishSubscribeCreateError::AlreadyExists.already_exists());
+        assert!(!PublishSubscribeCreateError::InsufficientPermissions.already_exists());
+        assert!(EventCreateError::AlreadyExists.already_exists());
+        assert!(!EventCreateError::IsBeingCreatedByAnotherInstance.already_exists());
+    }
+
+    #[test]
+    fn open_errors_of_another_layout_are_refused_the_rest_retried() {
+        use EventOpenError as E;
+        for e in [
+            E::IncompatibleAttributes,
+            E::IncompatibleMessagingPattern,
+            E::IncompatibleNotifierDeadEvent,
+        ] {
+            assert!(matches!(classify_event(&e), Retry::Incompatible), "{e:?}");
+        }
+        for e in [
+            E::DoesNotExist,
+            E::IsMarkedForDestruction,
+            E::HangsInCreation,
+        ] {
+            assert!(matches!(classify_event(&e), Retry::Again), "{e:?}");
+        }
+        use PublishSubscribeOpenError as P;
+        assert!(matches!(
+            classify_pubsub(&P::IncompatibleTypes),
+            Retry::Incompatible
+        ));
+        assert!(matches!(classify_pubsub(&P::DoesNotExist), Retry::Again));
     }
 }

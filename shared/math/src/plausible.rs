@@ -6,6 +6,7 @@
 //! Only values the basic checks of [`crate::scenario`] let through (finite,
 //! of the right sign) are judged here; those checks keep their messages.
 
+use crate::scenario::Invalid;
 use crate::scenario::ScenarioFile;
 
 /// A closed range of plausible values of one key, with its unit.
@@ -75,13 +76,13 @@ pub const ROBOT: &[Range] = &[
 pub const MAX_HEADING: f64 = 1000.0;
 
 impl Range {
-    fn check(&self, v: f64) -> Result<(), (String, String)> {
+    fn check(&self, v: f64) -> Result<(), Invalid> {
         // non-finite and wrongly signed values are the basic checks' to name
         if !v.is_finite() || v < 0.0 || (v == 0.0 && self.min > 0.0) || self.contains(v) {
             return Ok(());
         }
-        Err((
-            self.key.to_string(),
+        Err(Invalid::new(
+            self.key,
             format!(
                 "{} is outside the plausible range {} … {} {}",
                 num(v),
@@ -110,7 +111,7 @@ pub fn num(v: f64) -> String {
 /// Checks a scenario file's physical values against their plausible
 /// ranges, the headings, the leader against the obstacles and the
 /// obstacles against each other. Errors are (key, message).
-pub fn check(file: &ScenarioFile) -> Result<(), (String, String)> {
+pub fn check(file: &ScenarioFile) -> Result<(), Invalid> {
     let p = &file.robot;
     let values = [
         p.m,
@@ -128,9 +129,9 @@ pub fn check(file: &ScenarioFile) -> Result<(), (String, String)> {
         }
         r.check(v)?;
     }
-    let heading = |key: String, theta: f64| -> Result<(), (String, String)> {
+    let heading = |key: String, theta: f64| -> Result<(), Invalid> {
         if theta.is_finite() && theta.abs() > MAX_HEADING {
-            return Err((
+            return Err(Invalid::new(
                 key,
                 format!(
                     "heading {} rad is outside the plausible range ±{MAX_HEADING} rad",
@@ -158,8 +159,8 @@ pub fn check(file: &ScenarioFile) -> Result<(), (String, String)> {
             for &(k, o) in &obstacles {
                 let c = o.clearance(l.p);
                 if c < 0.0 {
-                    return Err((
-                        "leader.p".into(),
+                    return Err(Invalid::new(
+                        "leader.p",
                         format!(
                             "the leader starts inside obstacle {k} (centre ({}, {}), radius {}): the flock would follow it into the obstacle",
                             o.centre[0], o.centre[1], o.radius
@@ -183,7 +184,7 @@ pub fn check(file: &ScenarioFile) -> Result<(), (String, String)> {
                         oi.radius, oj.radius
                     )
                 };
-                return Err((format!("obstacles[{j}].centre"), what));
+                return Err(Invalid::new(format!("obstacles[{j}].centre"), what));
             }
         }
     }
@@ -200,7 +201,7 @@ mod tests {
         assert!(r.check(6.64).is_ok());
         // the basic checks name these
         assert!(r.check(f64::NAN).is_ok() && r.check(-1.0).is_ok() && r.check(0.0).is_ok());
-        let (k, m) = r.check(1e308).unwrap_err();
+        let Invalid { key: k, message: m } = r.check(1e308).unwrap_err();
         assert_eq!(k, "robot.m");
         assert!(m.contains("0.001 … 10000 kg"), "{m}");
         assert!(ROBOT[5].check(0.0).is_ok(), "d = 0 is fine");

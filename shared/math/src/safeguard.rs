@@ -5,6 +5,7 @@
 //! [`SafeguardCfg`] is the scenario's `[safeguard]` table as written;
 //! [`Safeguard`] the resolved rules the control law applies.
 
+use crate::scenario::Invalid;
 use serde::{Deserialize, Serialize};
 
 /// The resolved safeguard, part of the control law. Every part has a value
@@ -196,17 +197,12 @@ impl Default for SafeguardCfg {
 impl SafeguardCfg {
     /// The rules for a law sampled every `h` seconds with velocity gains
     /// `gamma_v`, `gamma_omega`. Errors name the key and what is wrong.
-    pub fn resolve(
-        &self,
-        h: f64,
-        gamma_v: f64,
-        gamma_omega: f64,
-    ) -> Result<Safeguard, (String, String)> {
+    pub fn resolve(&self, h: f64, gamma_v: f64, gamma_omega: f64) -> Result<Safeguard, Invalid> {
         let non_negative = |k: &str, v: f64| {
             if v.is_finite() && v >= 0.0 {
                 Ok(v)
             } else {
-                Err((
+                Err(Invalid::new(
                     format!("safeguard.{k}"),
                     format!("must be ≥ 0 and finite (0 turns it off), got {v}"),
                 ))
@@ -288,7 +284,7 @@ mod tests {
                 max_acceleration: v,
                 ..Default::default()
             };
-            let (k, m) = c.resolve(0.01, 5.0, 5.0).unwrap_err();
+            let Invalid { key: k, message: m } = c.resolve(0.01, 5.0, 5.0).unwrap_err();
             assert_eq!(k, "safeguard.max_acceleration");
             assert!(m.contains("0 turns it off"), "{m}");
         }

@@ -5,8 +5,7 @@ use super::config::{node, RunName};
 use super::{iox, IpcError};
 use crate::msg::WireBody;
 use crate::msg::{
-    monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, HELLO_STEP,
-    LEADER_ID,
+    monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, LEADER_ID,
 };
 use flock::body::Body;
 use iceoryx2::port::listener::Listener;
@@ -20,6 +19,10 @@ use iceoryx2::service::builder::publish_subscribe::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::time::{Duration, Instant};
+
+mod serving;
+#[cfg(test)]
+mod tests;
 
 pub type NbService = publish_subscribe::PortFactory<ipc::Service, [WireBody], NeighbourhoodHeader>;
 pub type TorqueService = publish_subscribe::PortFactory<ipc::Service, TorqueMsg, ()>;
@@ -677,67 +680,6 @@ impl AgentPorts {
     }
 }
 
-impl AgentPorts {
-    /// The robot this process serves.
-    pub fn id(&self) -> u32 {
-        self.id
-    }
-
-    /// Says "I am here, with this pid" (the world takes a restarted agent
-    /// back on it).
-    pub fn send_hello(&self) -> Result<(), IpcError> {
-        self.send_torque(TorqueMsg {
-            step: HELLO_STEP,
-            sender: self.id,
-            pid: std::process::id(),
-            t_publish_ns: monotonic_ns(),
-            ..Default::default()
-        })
-    }
-
-    /// Waits up to `timeout` for the world's wake-up (a signal ends it early).
-    pub fn wait_wake(&self, timeout: Duration) -> Result<(), IpcError> {
-        wait_events(
-            &self.wake_listener,
-            timeout,
-            |_| {},
-            "waiting for a neighbourhood",
-        )
-    }
-
-    /// The newest neighbourhood waiting (older ones are dropped: only the
-    /// newest matters): its header, its bodies copied into `bodies`.
-    pub fn newest_neighbourhood(
-        &self,
-        bodies: &mut Vec<Body>,
-    ) -> Result<Option<NeighbourhoodHeader>, IpcError> {
-        let mut newest = None;
-        while let Some(s) = self
-            .nbhd_sub
-            .receive()
-            .map_err(iox("receiving a neighbourhood"))?
-        {
-            newest = Some(s);
-        }
-        Ok(newest.map(|s| {
-            bodies.clear();
-            bodies.extend(s.payload().iter().map(|&w| Body::from(w)));
-            *s.user_header()
-        }))
-    }
-
-    /// Publishes a torque and tells the world.
-    pub fn send_torque(&self, msg: TorqueMsg) -> Result<(), IpcError> {
-        self.torque_pub
-            .send_copy(msg)
-            .map_err(iox("sending a torque"))?;
-        self.ready_notifier
-            .notify()
-            .map_err(iox("notifying the world"))?;
-        Ok(())
-    }
-}
-
 /// How long a process taking over a robot (or the leader) keeps trying
 /// while the only other holder of the slot is a dead node.
 const CLAIM_PATIENCE: Duration = Duration::from_secs(3);
@@ -889,88 +831,5 @@ impl LeaderPorts {
             state_pub,
             node,
         })
-    }
-
-    /// Says "I am here, with this pid" before the world asks anything.
-    pub fn send_hello(&self) -> Result<(), IpcError> {
-        self.send_state(LeaderMsg {
-            step: HELLO_STEP,
-            sender: LEADER_ID,
-            pid: std::process::id(),
-            t_publish_ns: monotonic_ns(),
-            ..Default::default()
-        })
-    }
-
-    /// Waits up to `timeout` for the world's wake-up (a signal ends it early).
-    pub fn wait_wake(&self, timeout: Duration) -> Result<(), IpcError> {
-        wait_events(
-            &self.wake_listener,
-            timeout,
-            |_| {},
-            "waiting for a request",
-        )
-    }
-
-    /// The newest request waiting (older ones are dropped).
-    pub fn newest_request(&self) -> Result<Option<LeaderRequest>, IpcError> {
-        let mut newest = None;
-        while let Some(s) = self
-            .request_sub
-            .receive()
-            .map_err(iox("receiving a request"))?
-        {
-            newest = Some(*s.payload());
-        }
-        Ok(newest)
-    }
-
-    /// Publishes the leader's state and tells the world.
-    pub fn send_state(&self, msg: LeaderMsg) -> Result<(), IpcError> {
-        self.state_pub
-            .send_copy(msg)
-            .map_err(iox("sending the leader's state"))?;
-        self.ready_notifier
-            .notify()
-            .map_err(iox("notifying the world"))?;
-        Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn create_errors_are_told_apart_by_variant() {
-        assert!(PublishSubscribeCreateError::AlreadyExists.already_exists());
-        assert!(!PublishSubscribeCreateError::InsufficientPermissions.already_exists());
-        assert!(EventCreateError::AlreadyExists.already_exists());
-        assert!(!EventCreateError::IsBeingCreatedByAnotherInstance.already_exists());
-    }
-
-    #[test]
-    fn open_errors_of_another_layout_are_refused_the_rest_retried() {
-        use EventOpenError as E;
-        for e in [
-            E::IncompatibleAttributes,
-            E::IncompatibleMessagingPattern,
-            E::IncompatibleNotifierDeadEvent,
-        ] {
-            assert!(matches!(classify_event(&e), Retry::Incompatible), "{e:?}");
-        }
-        for e in [
-            E::DoesNotExist,
-            E::IsMarkedForDestruction,
-            E::HangsInCreation,
-        ] {
-            assert!(matches!(classify_event(&e), Retry::Again), "{e:?}");
-        }
-        use PublishSubscribeOpenError as P;
-        assert!(matches!(
-            classify_pubsub(&P::IncompatibleTypes),
-            Retry::Incompatible
-        ));
-        assert!(matches!(classify_pubsub(&P::DoesNotExist), Retry::Again));
     }
 }

@@ -77,7 +77,7 @@ fn the_live_view_shows_the_flock_and_a_killed_agent_then_replays_it() {
     let tmp = TempDir::new("view");
     let out = tmp.path().join("out");
     let sc_path = with_duration("thesis-ch7.toml", 40.0, tmp.path());
-    let sc = flock::Scenario::load(&sc_path).unwrap();
+    let sc = flock_transport::load_scenario(&sc_path).unwrap();
     let run = unique_run("view");
     let mut procs = Procs::default();
     let mut w = world_cmd(&sc_path, "realtime", &run, &out);
@@ -244,7 +244,7 @@ fn a_stalled_client_does_not_stall_the_world() {
     let tmp = TempDir::new("viewstall");
     let out = tmp.path().join("out");
     let sc_path = with_duration("thesis-ch7.toml", 8.0, tmp.path());
-    let sc = flock::Scenario::load(&sc_path).unwrap();
+    let sc = flock_transport::load_scenario(&sc_path).unwrap();
     let run = unique_run("stall");
     let mut procs = Procs::default();
     let mut w = world_cmd(&sc_path, "realtime", &run, &out);

@@ -203,7 +203,7 @@ mod tests {
 
     #[test]
     fn a_world_frame_has_every_robot_and_the_links() {
-        let sc = flock::Scenario::load(
+        let sc = flock_transport::load_scenario(
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch7.toml"),
         )
         .unwrap();

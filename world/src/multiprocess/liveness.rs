@@ -6,9 +6,9 @@
 use super::{LostPolicy, MultiProcess, FULL_CHECK_EVERY};
 use crate::engine::World;
 use anyhow::Result;
-use flock::ipc::cleanup::cleanup_dead_nodes;
-use flock::ipc::registry::pid_alive;
 use flock::model::{brake_torque, Torque};
+use flock_transport::cleanup::cleanup_dead_nodes;
+use flock_transport::registry::pid_alive;
 use std::time::Instant;
 
 impl MultiProcess {
@@ -60,14 +60,14 @@ impl MultiProcess {
             .agents
             .iter()
             .any(|ag| ag.alive && !ag.answered && ag.pid.is_none())
-            || (self.ports.leader.is_some() && self.leader_alive && self.leader_pid.is_none());
+            || (self.ports.has_leader() && self.leader_alive && self.leader_pid.is_none());
         let full = want_full && unknown && self.last_full_check.elapsed() >= FULL_CHECK_EVERY;
         let any = !lost.is_empty();
         for a in lost {
             self.lose_agent(w, a, "controller gone");
         }
         let leader_dead = self.leader_pid.is_some_and(|p| !pid_alive(p));
-        if self.ports.leader.is_some() && self.leader_alive && leader_dead {
+        if self.ports.has_leader() && self.leader_alive && leader_dead {
             self.lose_leader(w);
         }
         if full {
@@ -98,7 +98,7 @@ impl MultiProcess {
                 let named = dead
                     .iter()
                     .any(|n| n.ends_with(&format!("/agent-{}", ag.id)));
-                if named || !self.ports.agents[a].present() {
+                if named || !self.ports.agent_present(a) {
                     lost.push(a);
                 }
             }
@@ -106,7 +106,7 @@ impl MultiProcess {
         for a in lost {
             self.lose_agent(w, a, "controller gone");
         }
-        let unknown_leader = self.ports.leader.is_some() && self.leader_pid.is_none();
+        let unknown_leader = self.ports.has_leader() && self.leader_pid.is_none();
         if unknown_leader && self.leader_alive && !self.ports.leader_present() {
             self.lose_leader(w);
         }

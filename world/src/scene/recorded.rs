@@ -80,10 +80,11 @@ impl Recorded {
                 missing: "scenario.toml",
             });
         }
-        let scenario = Scenario::load(&sc_path).map_err(|source| RecordedError::Scenario {
-            path: sc_path.clone(),
-            source,
-        })?;
+        let scenario =
+            flock_transport::load_scenario(&sc_path).map_err(|source| RecordedError::Scenario {
+                path: sc_path.clone(),
+                source,
+            })?;
         if !dir.join("trajectory.csv").exists() {
             crate::output::export_csv(dir).map_err(|source| RecordedError::Export {
                 dir: dir.to_owned(),

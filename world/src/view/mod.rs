@@ -106,7 +106,7 @@ pub fn replay(
     announce: impl FnOnce(SocketAddr),
     stop: &dyn Fn() -> bool,
 ) -> Result<(), ViewError> {
-    let sc = Scenario::load(&dir.join("scenario.toml")).ok();
+    let sc = flock_transport::load_scenario(&dir.join("scenario.toml")).ok();
     let robot_steps = sc
         .as_ref()
         .map_or(1, |s| s.n().max(1) * (s.steps as usize + 1));

@@ -4,8 +4,8 @@
 use crate::common::{machine, Agents};
 use crate::pingpong::End;
 use anyhow::{bail, Context, Result};
-use flock::ipc::{self as fipc, RunName};
-use flock::msg::{monotonic_ns, sleep_until_ns};
+use flock_transport::msg::{monotonic_ns, sleep_until_ns};
+use flock_transport::{self as fipc, RunName};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use world::latency::{Hist, Stats};

@@ -13,7 +13,7 @@
 
 use crate::common::{bin, machine, tmp, Agents};
 use anyhow::{bail, Context, Result};
-use flock::ipc::{self as fipc, RunName};
+use flock_transport::{self as fipc, RunName};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -65,7 +65,7 @@ pub fn losses(a: &LossArgs) -> Result<()> {
     }
     let dir = tmp("losses")?;
     let scen = longer_scenario(a, &dir)?;
-    let sc = flock::Scenario::load(&scen)?;
+    let sc = flock_transport::load_scenario(&scen)?;
     let out = dir.join("out");
     let run = RunName::new(&format!("bench-{}-losses", std::process::id()))?;
     let wall = Instant::now();

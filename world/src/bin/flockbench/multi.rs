@@ -3,7 +3,7 @@
 
 use crate::common::{bin, tmp, Agents};
 use anyhow::{Context, Result};
-use flock::ipc::{self as fipc, RunName};
+use flock_transport::{self as fipc, RunName};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use world::dispatch::Window;

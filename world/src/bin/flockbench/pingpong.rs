@@ -2,7 +2,7 @@
 //! the flock is: the floor of the round trip on this machine.
 
 use anyhow::Result;
-use flock::ipc::{self as fipc, RunName};
+use flock_transport::{self as fipc, RunName};
 use iceoryx2::prelude::*;
 use std::time::{Duration, Instant};
 

@@ -3,23 +3,28 @@
 use super::cleanup::cleanup_dead_nodes;
 use super::config::{node, RunName};
 use super::{iox, IpcError};
-use crate::body::Body;
+use crate::msg::WireBody;
 use crate::msg::{
     monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, LEADER_ID,
 };
+use flock::body::Body;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::event::EventOpenError;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeCreateError, PublishSubscribeOpenError,
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use std::time::{Duration, Instant};
 
-pub type NbService = publish_subscribe::PortFactory<ipc::Service, [Body], NeighbourhoodHeader>;
+mod serving;
+#[cfg(test)]
+mod tests;
+
+pub type NbService = publish_subscribe::PortFactory<ipc::Service, [WireBody], NeighbourhoodHeader>;
 pub type TorqueService = publish_subscribe::PortFactory<ipc::Service, TorqueMsg, ()>;
 pub type LeaderRequestService = publish_subscribe::PortFactory<ipc::Service, LeaderRequest, ()>;
 pub type LeaderStateService = publish_subscribe::PortFactory<ipc::Service, LeaderMsg, ()>;
@@ -37,30 +42,49 @@ fn sname(s: &str) -> Result<ServiceName, IpcError> {
     ServiceName::new(s).map_err(iox(format!("service name {s}")))
 }
 
-/// Creates a service, replacing a stale one a killed world left behind
-/// (iceoryx2 #1584) and retrying while a clean-up runs elsewhere (#1578).
-fn create_with_retry<T>(
+/// An iceoryx2 error of creating a service, told apart by its variant
+/// (never by its text).
+trait CreateError: std::fmt::Debug {
+    /// The service exists already (the remains of a dead world).
+    fn already_exists(&self) -> bool;
+}
+
+impl CreateError for PublishSubscribeCreateError {
+    fn already_exists(&self) -> bool {
+        matches!(self, PublishSubscribeCreateError::AlreadyExists)
+    }
+}
+
+impl CreateError for EventCreateError {
+    fn already_exists(&self) -> bool {
+        matches!(self, EventCreateError::AlreadyExists)
+    }
+}
+
+/// Creates the service `name`, replacing a stale one a killed world left
+/// behind (iceoryx2 #1584) and retrying while a clean-up runs elsewhere
+/// (#1578).
+fn create_with_retry<T, E: CreateError>(
     node: &Node<ipc::Service>,
     run: &RunName,
     name: &str,
     pattern: MessagingPattern,
-    mut make: impl FnMut() -> Result<T, String>,
-    already_exists: impl Fn(&str) -> bool,
+    mut make: impl FnMut(&ServiceName) -> Result<T, E>,
 ) -> Result<T, IpcError> {
+    let service = sname(name)?;
     let mut last = String::new();
     for attempt in 0..20 {
-        match make() {
+        match make(&service) {
             Ok(s) => return Ok(s),
             Err(e) => {
-                if already_exists(&e) {
+                if e.already_exists() {
                     cleanup_dead_nodes(run);
-                    let n = sname(name)?;
                     // SAFETY: only the world creates these services, and the
                     // registry guarantees one live world per run name; what
                     // exists now is the remains of a dead one.
-                    let _ = unsafe { node.force_remove_service(&n, pattern) };
+                    let _ = unsafe { node.force_remove_service(&service, pattern) };
                 }
-                last = e;
+                last = format!("{e:?}");
                 std::thread::sleep(Duration::from_millis(5 * (attempt + 1)));
             }
         }
@@ -78,26 +102,18 @@ fn plain_service<T: std::fmt::Debug + ZeroCopySend>(
     name: &str,
     buffer: usize,
 ) -> Result<publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
-    create_with_retry(
-        node,
-        run,
-        name,
-        MessagingPattern::PublishSubscribe,
-        || {
-            node.service_builder(&sname(name).map_err(|e| e.to_string())?)
-                .publish_subscribe::<T>()
-                // one live publisher: a second process for the same end is refused
-                .max_publishers(1)
-                .max_subscribers(SPARE)
-                .max_nodes(2 * SPARE)
-                .subscriber_max_buffer_size(buffer)
-                .history_size(0)
-                .enable_safe_overflow(true)
-                .create()
-                .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
-        },
-        |e| e.contains("AlreadyExists"),
-    )
+    create_with_retry(node, run, name, MessagingPattern::PublishSubscribe, |n| {
+        node.service_builder(n)
+            .publish_subscribe::<T>()
+            // one live publisher: a second process for the same end is refused
+            .max_publishers(1)
+            .max_subscribers(SPARE)
+            .max_nodes(2 * SPARE)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .create()
+    })
 }
 
 /// A wake-up event service between the world and one process.
@@ -106,33 +122,27 @@ fn wake_service(
     run: &RunName,
     name: &str,
 ) -> Result<EventService, IpcError> {
-    create_with_retry(
-        node,
-        run,
-        name,
-        MessagingPattern::Event,
-        || {
-            node.service_builder(&sname(name).map_err(|e| e.to_string())?)
-                .event()
-                .max_notifiers(SPARE)
-                .max_listeners(SPARE)
-                .max_nodes(2 * SPARE)
-                .create()
-                .map_err(|e| format!("{e:?}"))
-        },
-        |e| e.contains("AlreadyExists"),
-    )
+    create_with_retry(node, run, name, MessagingPattern::Event, |n| {
+        node.service_builder(n)
+            .event()
+            .max_notifiers(SPARE)
+            .max_listeners(SPARE)
+            .max_nodes(2 * SPARE)
+            .create()
+    })
 }
 
 /// The world's end of one agent.
 pub struct AgentLink {
-    pub id: u32,
-    pub nbhd: NbService,
-    pub nbhd_pub: Publisher<ipc::Service, [Body], NeighbourhoodHeader>,
-    pub wake: EventService,
-    pub wake_notifier: Notifier<ipc::Service>,
-    pub torque: TorqueService,
-    pub torque_sub: Subscriber<ipc::Service, TorqueMsg, ()>,
+    id: u32,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    nbhd: NbService,
+    nbhd_pub: Publisher<ipc::Service, [WireBody], NeighbourhoodHeader>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    wake: EventService,
+    wake_notifier: Notifier<ipc::Service>,
+    torque: TorqueService,
+    torque_sub: Subscriber<ipc::Service, TorqueMsg, ()>,
 }
 
 impl AgentLink {
@@ -144,12 +154,14 @@ impl AgentLink {
 
 /// The world's end of the leader.
 pub struct LeaderLink {
-    pub request: LeaderRequestService,
-    pub request_pub: Publisher<ipc::Service, LeaderRequest, ()>,
-    pub wake: EventService,
-    pub wake_notifier: Notifier<ipc::Service>,
-    pub state: LeaderStateService,
-    pub state_sub: Subscriber<ipc::Service, LeaderMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    request: LeaderRequestService,
+    request_pub: Publisher<ipc::Service, LeaderRequest, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    wake: EventService,
+    wake_notifier: Notifier<ipc::Service>,
+    state: LeaderStateService,
+    state_sub: Subscriber<ipc::Service, LeaderMsg, ()>,
 }
 
 impl LeaderLink {
@@ -160,16 +172,19 @@ impl LeaderLink {
 
 /// Every port of the world process.
 pub struct WorldPorts {
-    pub run: RunName,
-    pub ready: EventService,
-    pub ready_listener: Listener<ipc::Service>,
-    pub agents: Vec<AgentLink>,
-    pub leader: Option<LeaderLink>,
+    run: RunName,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    ready: EventService,
+    ready_listener: Listener<ipc::Service>,
+    agents: Vec<AgentLink>,
+    leader: Option<LeaderLink>,
     /// Event id that the ready service sends when a dead notifier is cleaned up.
-    pub dead_event: usize,
-    pub refusals: RefusalService,
-    pub refusals_sub: Subscriber<ipc::Service, RefusalMsg, ()>,
-    pub node: Node<ipc::Service>,
+    dead_event: usize,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    refusals: RefusalService,
+    refusals_sub: Subscriber<ipc::Service, RefusalMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    node: Node<ipc::Service>,
 }
 
 impl WorldPorts {
@@ -189,24 +204,16 @@ impl WorldPorts {
         let dead_event = max_id + 1;
         let senders = n + 1;
         let ready_name = run.world_service(pid, "ready");
-        let ready = create_with_retry(
-            &node,
-            run,
-            &ready_name,
-            MessagingPattern::Event,
-            || {
-                node.service_builder(&sname(&ready_name).map_err(|e| e.to_string())?)
-                    .event()
-                    .max_notifiers(SPARE * senders)
-                    .max_listeners(SPARE)
-                    .max_nodes(SPARE * senders + SPARE)
-                    .event_id_max_value(dead_event.max(255))
-                    .notifier_dead_event(EventId::new(dead_event))
-                    .create()
-                    .map_err(|e| format!("{e:?}"))
-            },
-            |e| e.contains("AlreadyExists"),
-        )?;
+        let ready = create_with_retry(&node, run, &ready_name, MessagingPattern::Event, |n| {
+            node.service_builder(n)
+                .event()
+                .max_notifiers(SPARE * senders)
+                .max_listeners(SPARE)
+                .max_nodes(SPARE * senders + SPARE)
+                .event_id_max_value(dead_event.max(255))
+                .notifier_dead_event(EventId::new(dead_event))
+                .create()
+        })?;
         let ready_listener = ready
             .listener_builder()
             .create()
@@ -226,8 +233,8 @@ impl WorldPorts {
             run,
             &rf_name,
             MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&rf_name).map_err(|e| e.to_string())?)
+            |n| {
+                node.service_builder(n)
                     .publish_subscribe::<RefusalMsg>()
                     .max_publishers(REFUSERS)
                     .max_subscribers(SPARE)
@@ -236,9 +243,7 @@ impl WorldPorts {
                     .history_size(0)
                     .enable_safe_overflow(true)
                     .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
             },
-            |e| e.contains("AlreadyExists"),
         )?;
         let refusals_sub = refusals
             .subscriber_builder()
@@ -282,9 +287,9 @@ impl WorldPorts {
             run,
             &nb_name,
             MessagingPattern::PublishSubscribe,
-            || {
-                node.service_builder(&sname(&nb_name).map_err(|e| e.to_string())?)
-                    .publish_subscribe::<[Body]>()
+            |n| {
+                node.service_builder(n)
+                    .publish_subscribe::<[WireBody]>()
                     .user_header::<NeighbourhoodHeader>()
                     .max_publishers(1)
                     .max_subscribers(SPARE)
@@ -293,9 +298,7 @@ impl WorldPorts {
                     .history_size(0)
                     .enable_safe_overflow(true)
                     .create()
-                    .map_err(|e: PublishSubscribeCreateError| format!("{e:?}"))
             },
-            |e| e.contains("AlreadyExists"),
         )?;
         let nbhd_pub = nbhd
             .publisher_builder()
@@ -372,7 +375,7 @@ impl WorldPorts {
             .loan_slice_uninit(bodies.len())
             .map_err(iox("loan of a neighbourhood"))?;
         *s.user_header_mut() = header;
-        s.write_from_slice(bodies)
+        s.write_from_fn(|i| WireBody::from(bodies[i]))
             .send()
             .map_err(iox("send of a neighbourhood"))?;
         link.wake_notifier
@@ -444,6 +447,32 @@ impl WorldPorts {
 
     pub fn leader_present(&self) -> bool {
         self.leader.as_ref().is_none_or(|l| l.present())
+    }
+
+    /// The run these ports serve.
+    pub fn run(&self) -> &RunName {
+        &self.run
+    }
+
+    /// The ready event id that means "a dead notifier was cleaned up".
+    pub fn dead_event(&self) -> usize {
+        self.dead_event
+    }
+
+    /// The run has a leader process (its scenario has a `[leader]`).
+    pub fn has_leader(&self) -> bool {
+        self.leader.is_some()
+    }
+
+    /// All of agent `a`'s ports are there (`a` indexes the ids given to
+    /// [`WorldPorts::create`]).
+    pub fn agent_present(&self, a: usize) -> bool {
+        self.agents[a].present()
+    }
+
+    /// The robot id of agent `a`.
+    pub fn agent_id(&self, a: usize) -> u32 {
+        self.agents[a].id
     }
 }
 
@@ -520,33 +549,30 @@ fn classify_pubsub(e: &PublishSubscribeOpenError) -> Retry {
 fn classify_event(e: &EventOpenError) -> Retry {
     use EventOpenError as E;
     match e {
-        E::IncompatibleMessagingPattern | E::IncompatibleAttributes => Retry::Incompatible,
-        E::DoesNotExist
-        | E::ServiceInCorruptedState
-        | E::InsufficientPermissions
-        | E::Interrupt => Retry::Again,
-        _ => {
-            // the remaining variants (marked for destruction, hangs in
-            // creation, …) pass while the world sets up or cleans up
-            let s = format!("{e:?}");
-            if s.contains("Incompatible") {
-                Retry::Incompatible
-            } else {
-                Retry::Again
-            }
-        }
+        E::IncompatibleMessagingPattern
+        | E::IncompatibleAttributes
+        | E::IncompatibleDeadline
+        | E::IncompatibleNotifierCreatedEvent
+        | E::IncompatibleNotifierDroppedEvent
+        | E::IncompatibleNotifierDeadEvent => Retry::Incompatible,
+        // the remaining variants (marked for destruction, hangs in
+        // creation, sizes of a world still setting up, …) pass while the
+        // world sets up or cleans up
+        _ => Retry::Again,
     }
 }
 
 /// Every port of an agent process.
 pub struct AgentPorts {
-    pub id: u32,
-    pub nbhd_sub: Subscriber<ipc::Service, [Body], NeighbourhoodHeader>,
-    pub wake_listener: Listener<ipc::Service>,
-    pub ready_notifier: Notifier<ipc::Service>,
-    pub torque_pub: Publisher<ipc::Service, TorqueMsg, ()>,
-    pub torque: TorqueService,
-    pub node: Node<ipc::Service>,
+    id: u32,
+    nbhd_sub: Subscriber<ipc::Service, [WireBody], NeighbourhoodHeader>,
+    wake_listener: Listener<ipc::Service>,
+    ready_notifier: Notifier<ipc::Service>,
+    torque_pub: Publisher<ipc::Service, TorqueMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    torque: TorqueService,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    node: Node<ipc::Service>,
 }
 
 impl AgentPorts {
@@ -572,7 +598,7 @@ impl AgentPorts {
             stop,
             || {
                 node.service_builder(&nb)
-                    .publish_subscribe::<[Body]>()
+                    .publish_subscribe::<[WireBody]>()
                     .user_header::<NeighbourhoodHeader>()
                     .open()
             },
@@ -667,7 +693,7 @@ fn claim<T, E>(run: &RunName, who: &str, mut create: impl FnMut() -> Result<T, E
             return Some(p);
         }
         // this process's own node has the name too
-        let others = crate::ipc::cleanup::live_nodes(run)
+        let others = crate::cleanup::live_nodes(run)
             .iter()
             .filter(|n| **n == name)
             .count()
@@ -715,11 +741,12 @@ pub fn report_refusal(run: &RunName, world_pid: u32, id: u32, reason: u32) {
 
 /// Every port of the leader process.
 pub struct LeaderPorts {
-    pub request_sub: Subscriber<ipc::Service, LeaderRequest, ()>,
-    pub wake_listener: Listener<ipc::Service>,
-    pub ready_notifier: Notifier<ipc::Service>,
-    pub state_pub: Publisher<ipc::Service, LeaderMsg, ()>,
-    pub node: Node<ipc::Service>,
+    request_sub: Subscriber<ipc::Service, LeaderRequest, ()>,
+    wake_listener: Listener<ipc::Service>,
+    ready_notifier: Notifier<ipc::Service>,
+    state_pub: Publisher<ipc::Service, LeaderMsg, ()>,
+    #[allow(dead_code)] // held: the service lives as long as its ports
+    node: Node<ipc::Service>,
 }
 
 impl LeaderPorts {

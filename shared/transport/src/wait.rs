@@ -93,8 +93,8 @@ fn poll_readable(fd: i32, ns: u64) -> std::io::Result<bool> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ipc::cleanup::leftovers;
-    use crate::ipc::{node, RunName};
+    use crate::cleanup::leftovers;
+    use crate::{node, RunName};
 
     /// A listener and a notifier of one event service of a run of its own.
     fn ends(

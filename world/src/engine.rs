@@ -20,6 +20,10 @@ use flock::links::Links;
 use flock::model::{derivative, rk4_step, RobotState, Torque};
 use flock::scenario::{Sampling, Scenario};
 
+/// Flocks at least this large have their control laws (and their
+/// neighbourhoods) evaluated on all cores.
+pub const PARALLEL_FROM: usize = 512;
+
 /// What a neighbour is (the agent cannot tell; the world and the metrics can).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NeighbourKind {
@@ -376,7 +380,7 @@ impl World {
                 };
                 // each robot's step is independent: big flocks use every core
                 // (the same bits either way)
-                if self.robots.len() >= crate::run::PARALLEL_FROM {
+                if self.robots.len() >= PARALLEL_FROM {
                     use rayon::prelude::*;
                     self.robots
                         .par_iter()

@@ -16,21 +16,10 @@
 //! segment, for the run and per agent) and `latency.csv` (one row per step).
 
 use crate::output::CsvOut;
+pub use crate::report::Stats;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::collections::BTreeMap;
-
-/// Summary of one histogram \[µs\].
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
-pub struct Stats {
-    pub count: u64,
-    pub mean_us: f64,
-    pub p50_us: f64,
-    pub p90_us: f64,
-    pub p99_us: f64,
-    pub p999_us: f64,
-    pub max_us: f64,
-}
 
 /// Histogram of durations in nanoseconds (1 ns … 100 s).
 #[derive(Debug, Clone)]

@@ -15,8 +15,8 @@ mod liveness;
 use crate::dispatch::Window;
 use crate::engine::World;
 use crate::latency::{LatencyRecorder, Timestamps};
-use crate::observe::{Event, ProcessReport};
-use crate::run::Controllers;
+use crate::pipeline::Controllers;
+use crate::report::{Event, ProcessReport};
 use anyhow::{bail, Context, Result};
 use flock::body::Body;
 use flock::ipc::ports::WorldPorts;
@@ -201,12 +201,7 @@ impl MultiProcess {
             // (a dead agent's place frees when its loss is noticed)
             opts.window.budget_ns = u64::MAX;
         }
-        if sc.reading.sampling != flock::scenario::Sampling::Zoh {
-            bail!(
-                "reading.sampling = \"continuous\" re-evaluates the control law in every RK4 stage, \
-                 which only the in-process engine can do; run it with --in-process, or use sampling = \"zoh\""
-            );
-        }
+        crate::pipeline::multi_process_allowed(sc)?;
         match flock::ipc::config::raise_nofile_limit() {
             Ok((_, after)) if (after as usize) < 16 * sc.n() + 64 => eprintln!(
                 "warning: only {after} open files allowed; {} agents need about {} (raise `ulimit -n`)",
@@ -338,7 +333,7 @@ impl MultiProcess {
     fn event(&mut self, w: &World, kind: &str, robot: Option<u32>, detail: String) {
         self.events.push(Event {
             step: w.k,
-            t: crate::observe::Stamp::new(w.t(), w.scenario.step),
+            t: crate::report::Stamp::new(w.t(), w.scenario.step),
             kind: kind.to_string(),
             robot,
             detail,

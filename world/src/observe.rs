@@ -5,117 +5,14 @@ use flock::angle::wrap;
 use flock::body::Body;
 use flock::metrics::{
     adjacency_rank_connectivity, cohesive_radius, components, flock_consensus, leader_consensus,
-    relative_connectivity, ConnectivityMeasure, ConsensusErrors, SettleTime,
+    relative_connectivity, ConnectivityMeasure, SettleTime,
 };
 use flock::sigma::sigma_norm;
-use serde::Serialize;
+
+pub use crate::report::{DemandReport, Event, Peak, ProcessReport, Stamp, StepMetrics, Summary};
 
 /// Consensus tolerance of the summary (SPEC: every error below 0.01).
 pub const CONSENSUS_TOL: f64 = 0.01;
-
-/// The metrics at one step (one row of `metrics.csv`).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct StepMetrics {
-    pub t: Stamp,
-    /// Relative connectivity C(t).
-    pub connectivity: f64,
-    pub components: usize,
-    pub edges: usize,
-    /// Whether every edge of G(0) is still a link.
-    pub g0_kept: bool,
-    /// Cohesive radius R(t) \[m\].
-    pub cohesive_radius: f64,
-    pub err_v: f64,
-    pub err_omega: f64,
-    pub err_theta: f64,
-    pub leader_err_v: Option<f64>,
-    pub leader_err_omega: Option<f64>,
-    pub leader_err_theta: Option<f64>,
-    /// Minimum robot–robot distance (empty when no pair is within R_s and N
-    /// is too large for an exhaustive search).
-    pub min_distance: Option<f64>,
-    /// Minimum robot centre to obstacle surface distance.
-    pub min_clearance: Option<f64>,
-    /// Pairs (robot–robot or robot–obstacle) in collision now.
-    pub collisions: usize,
-    /// The energy-like Lyapunov function V(t) ((5-8), (6-9), (D-2)).
-    pub lyapunov: f64,
-}
-
-/// A simulated time that prints with the step's decimals (0.07, not
-/// 0.07000000000000001).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Stamp(pub f64, pub u8);
-
-impl Stamp {
-    pub fn new(t: f64, step: f64) -> Self {
-        Stamp(t, crate::output::t_decimals(step) as u8)
-    }
-}
-
-impl std::fmt::Display for Stamp {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:.*}", self.1 as usize, self.0)
-    }
-}
-
-impl Serialize for Stamp {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        s.collect_str(self)
-    }
-}
-
-/// Something that happened to the processes of a run (`events.csv`).
-#[derive(Debug, Clone, Serialize)]
-pub struct Event {
-    pub step: u64,
-    pub t: Stamp,
-    /// agent_lost, agent_rejoined, leader_lost, leader_rejoined,
-    /// deadline_miss, robot_removed, …
-    pub kind: String,
-    pub robot: Option<u32>,
-    pub detail: String,
-}
-
-/// How the processes of a multi-process run did (`summary.json`).
-#[derive(Debug, Clone, Serialize)]
-pub struct ProcessReport {
-    pub run: String,
-    pub timing: String,
-    /// Neighbourhoods out at once: `all` or a count (`world run --window`).
-    pub dispatch_window: String,
-    pub agents: usize,
-    pub startup_seconds: f64,
-    pub steps: u64,
-    /// Torques that missed their step's deadline (the robot kept its
-    /// previous torque).
-    pub deadline_misses: u64,
-    /// Misses per agent-step.
-    pub deadline_miss_rate: f64,
-    pub misses_per_agent: std::collections::BTreeMap<u32, u64>,
-    /// Torques refused and logged (`torque_rejected`): for a step other than
-    /// the current one (late ones included) or not finite. The robot kept
-    /// its previous torque.
-    pub rejected_torques: u64,
-    /// Processes that claimed a robot and were refused (`claim_refused`):
-    /// an id the run does not have, or one a live agent controls.
-    pub refused_claims: u64,
-    /// Steps that began more than one period after their absolute time.
-    pub late_step_starts: u64,
-    /// The longest run of such steps in a row.
-    pub max_late_streak: u64,
-    pub max_start_jitter_ms: f64,
-    /// Steps for which the leader's state was extrapolated.
-    pub leader_misses: u64,
-    /// Robots none of whose agent's torques was ever applied (an agent
-    /// that died or froze before answering its first step).
-    pub never_controlled: Vec<u32>,
-    pub lost_policy: crate::multiprocess::LostPolicy,
-    /// Steps at which every live agent's torque arrived in time.
-    pub steps_meeting_deadline: u64,
-    /// The run's latency figures (per agent: `latency.json`).
-    pub latency: std::collections::BTreeMap<&'static str, crate::latency::Stats>,
-}
 
 /// Accumulates the per-step metrics into the summary.
 #[derive(Debug)]
@@ -126,80 +23,6 @@ pub struct Observer {
     pub summary: Summary,
     flock_settle: SettleTime,
     leader_settle: SettleTime,
-}
-
-/// The largest value of a per-robot quantity over a run, with where and
-/// when it was reached.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Peak {
-    pub value: f64,
-    /// Robot id (from 1).
-    pub robot: u32,
-    /// \[s\]
-    pub t: f64,
-}
-
-impl Peak {
-    fn fold(slot: &mut Option<Peak>, value: f64, robot: u32, t: f64) {
-        if slot.is_none_or(|p| value > p.value) {
-            *slot = Some(Peak { value, robot, t });
-        }
-    }
-}
-
-/// What the control law demanded over a run, and what the safeguard did
-/// (docs/model.md §9).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct DemandReport {
-    /// The largest |u_1| or |u_2| a controller demanded (before the clamp)
-    /// \[m/s², rad/s²\].
-    pub peak_acceleration: Option<Peak>,
-    /// The largest applied wheel torque |τ_R| or |τ_L| \[N·m\].
-    pub peak_torque: Option<Peak>,
-    /// Steps at which the safeguard changed some robot's torque.
-    pub safeguard_steps: u64,
-    /// Robot-steps at which it did.
-    pub safeguard_robot_steps: u64,
-}
-
-/// `summary.json`.
-#[derive(Debug, Clone, Serialize)]
-pub struct Summary {
-    pub scenario: String,
-    pub algorithm: u32,
-    pub mode: String,
-    pub robots: usize,
-    /// Number of steps logged (t_0 … t_last).
-    pub steps_logged: u64,
-    pub t_end: f64,
-    pub completed: bool,
-    pub min_connectivity: f64,
-    pub g0_edges: usize,
-    pub g0_kept: bool,
-    pub min_pair_distance: Option<f64>,
-    pub min_obstacle_clearance: Option<f64>,
-    /// When the minimum obstacle clearance was reached \[s\].
-    pub min_obstacle_clearance_t: Option<f64>,
-    /// Onsets of collisions (a pair entering collision counts once).
-    pub collisions: u64,
-    /// Steps at which some pair was in collision.
-    pub collision_steps: u64,
-    pub max_cohesive_radius: f64,
-    pub final_consensus: Option<ConsensusErrors>,
-    pub final_leader_consensus: Option<ConsensusErrors>,
-    /// Time after which every flock consensus error stays below 0.01.
-    pub consensus_time: Option<f64>,
-    /// Time after which every error against the leader stays below 0.01.
-    pub leader_consensus_time: Option<f64>,
-    pub non_finite: bool,
-    pub diverged: Option<Divergence>,
-    pub wall_seconds: f64,
-    /// Peak demands and how often the safeguard acted.
-    pub demand: DemandReport,
-    /// Count of each kind of event of `events.csv`.
-    pub events: std::collections::BTreeMap<String, u64>,
-    /// Multi-process runs only.
-    pub processes: Option<ProcessReport>,
 }
 
 impl Observer {
@@ -444,7 +267,7 @@ pub fn lyapunov(w: &World) -> f64 {
         v + 0.5 * ((me.v - v0).powi(2) + (me.omega - om0).powi(2))
     };
     // the same sum in the same order either way
-    if w.n() >= crate::run::PARALLEL_FROM {
+    if w.n() >= crate::engine::PARALLEL_FROM {
         use rayon::prelude::*;
         let terms: Vec<f64> = (0..w.n()).into_par_iter().map(term).collect();
         terms.iter().sum()

@@ -34,7 +34,7 @@
 //!   to the last step they were all written at: the run stops there.
 
 use crate::engine::World;
-use crate::observe::{StepMetrics, Summary};
+use crate::report::{t_decimals, StepMetrics, Summary};
 use anyhow::Result;
 use flock::model::Torque;
 use serde::{Deserialize, Serialize};
@@ -46,6 +46,7 @@ mod export;
 pub mod folder;
 pub mod guard;
 pub mod mcap_out;
+pub mod recorded;
 pub mod space;
 mod summary;
 
@@ -128,16 +129,6 @@ enum Trajectory {
     Bin(BlockFile),
     Compact(Box<compact::CompactOut>),
     Mcap(Option<Box<mcap_out::McapRun>>),
-}
-
-/// Decimals that print every multiple of `step` exactly (0.01 → 2).
-pub fn t_decimals(step: f64) -> usize {
-    (0..=9)
-        .find(|&p| {
-            let s = step * 10f64.powi(p as i32);
-            (s - s.round()).abs() < 1e-6 * s.max(1.0)
-        })
-        .unwrap_or(9)
 }
 
 /// Options for what a run logs.
@@ -414,7 +405,7 @@ impl RunOutput {
     }
 
     /// Logs an event.
-    pub fn event(&mut self, e: &crate::observe::Event) -> Result<()> {
+    pub fn event(&mut self, e: &crate::report::Event) -> Result<()> {
         self.open_events()?;
         if let Some(c) = &mut self.events {
             c.serialize(e)?;

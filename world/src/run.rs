@@ -1,104 +1,24 @@
-//! The loop of a run: sense → controllers → observe → log → integrate.
-//!
-//! Who computes the torques is the only thing that differs between the
-//! in-process engine and the world process: [`Controllers`].
+//! A run with its files: the step pipeline ([`crate::pipeline`]) with the
+//! run's output and progress as its hooks, and the run's outcome.
 
-use crate::engine::Demand;
 use crate::engine::World;
-use crate::observe::{Event, Observer, ProcessReport, Summary};
+use crate::observe::Observer;
 use crate::output::RunOutput;
+use crate::pipeline::{drive, StepHooks};
+use crate::report::{Event, StepMetrics, Summary};
 use anyhow::Result;
-use flock::body::Body;
-use flock::control::command;
 use flock::model::Torque;
 use std::time::Instant;
 
-/// The source of every robot's torque (and of the leader's state) at a step.
-pub trait Controllers {
-    /// Start of step k (a realtime world waits for its time here); returns
-    /// the leader's state at t_k. Called before sensing.
-    /// May change which robots are controlled (a lost agent that is back).
-    fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>>;
-    /// Fills `torques[i]` for every active robot from the world's
-    /// neighbourhoods at t_k. Entries of robots without a fresh torque keep
-    /// their previous value (zero-order hold). May remove robots.
-    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()>;
-    /// The world's own work of the step just done (sensing, metrics,
-    /// logging, integration) \[ns\].
-    fn world_time(&mut self, _ns: u64) -> Result<()> {
-        Ok(())
-    }
-    /// What happened to the processes during the step.
-    fn events(&mut self) -> Vec<Event> {
-        Vec::new()
-    }
-    /// Called once after the last step (tell the processes to stop, …).
-    fn finish(&mut self, _w: &World) -> Result<()> {
-        Ok(())
-    }
-    /// Figures of the processes, for the summary.
-    fn report(&self) -> Option<ProcessReport> {
-        None
-    }
-    /// Files the controllers write a row of at each step (`latency.csv`):
-    /// the run writes them out with its own, so that every file ends at
-    /// the same step.
-    fn log_files(&mut self) -> Vec<crate::output::BlockFile> {
-        Vec::new()
-    }
-}
-
-/// Flocks at least this large have their control laws evaluated on all cores.
-pub const PARALLEL_FROM: usize = 512;
-
-/// Every controller called in this process, from the same pure function the
-/// agent processes use.
-#[derive(Debug, Default)]
-pub struct InProcess;
-
-impl Controllers for InProcess {
-    fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>> {
-        Ok(w.leader_profile()
-            .map(|p| p.state_at(w.t(), w.scenario.params.d)))
-    }
-
-    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
-        let mut demand = std::mem::take(&mut w.demand);
-        let law = &w.scenario.law;
-        let view = &*w;
-        let one = |(i, (tau, d)): (usize, (&mut Torque, &mut Demand))| {
-            if view.member(i) {
-                let c = command(law, &view.view(i));
-                *tau = c.tau;
-                *d = Demand::of(&c);
-            }
-        };
-        // each robot's law is independent: big flocks use every core (same bits)
-        if torques.len() >= PARALLEL_FROM {
-            use rayon::prelude::*;
-            torques
-                .par_iter_mut()
-                .zip(demand.par_iter_mut())
-                .enumerate()
-                .for_each(one);
-        } else {
-            torques
-                .iter_mut()
-                .zip(demand.iter_mut())
-                .enumerate()
-                .for_each(one);
-        }
-        w.demand = demand;
-        Ok(())
-    }
-}
+pub use crate::engine::PARALLEL_FROM;
+pub use crate::pipeline::{Controllers, InProcess};
 
 /// What a caller sees of a run in progress.
 pub trait Progress {
     fn step(&mut self, _w: &World) {}
     /// Step k as logged: its metrics and the events of the step (the live
     /// view). Called after sensing, before [`Progress::step`].
-    fn observed(&mut self, _w: &World, _m: &crate::observe::StepMetrics, _events: &[Event]) {}
+    fn observed(&mut self, _w: &World, _m: &StepMetrics, _events: &[Event]) {}
 }
 
 impl Progress for () {}
@@ -128,7 +48,47 @@ impl Outcome {
     }
 }
 
-/// Runs the world to its end (or its divergence, or `stop`).
+/// The run's watcher of the pipeline: its files, its progress, its stop
+/// request.
+struct RunHooks<'a> {
+    out: &'a mut RunOutput,
+    progress: &'a mut dyn Progress,
+    stop: &'a dyn Fn() -> bool,
+    start: Instant,
+}
+
+impl StepHooks for RunHooks<'_> {
+    fn before_step(&mut self, summary: &mut Summary) -> Result<()> {
+        // every file holds the steps before this one: written out
+        // together when due, then the summary of them
+        summary.wall_seconds = self.start.elapsed().as_secs_f64();
+        Ok(self.out.commit(summary, false)?)
+    }
+
+    fn event(&mut self, e: &Event) -> Result<()> {
+        self.out.event(e)
+    }
+
+    fn observed(
+        &mut self,
+        w: &World,
+        torques: &[Torque],
+        m: &StepMetrics,
+        events: &[Event],
+    ) -> Result<()> {
+        self.out.step(w, torques, m)?;
+        self.progress.observed(w, m, events);
+        self.progress.step(w);
+        Ok(())
+    }
+
+    fn stop(&self) -> bool {
+        (self.stop)()
+    }
+}
+
+/// Runs the world to its end (or its divergence, or `stop`) through the
+/// step pipeline, writing its files.
 pub fn run(
     mut world: World,
     ctl: &mut dyn Controllers,
@@ -139,73 +99,25 @@ pub fn run(
 ) -> Result<Outcome> {
     let start = Instant::now();
     let mut obs = Observer::new(&world, mode);
-    let mut torques: Vec<Torque> = vec![[0.0, 0.0]; world.n()];
-    let collision_distance = 2.0 * world.scenario.params.body_radius();
     out.join(ctl.log_files());
-    let result = (|| -> Result<()> {
-        loop {
-            // every file holds the steps before this one: written out
-            // together when due, then the summary of them
-            obs.summary.wall_seconds = start.elapsed().as_secs_f64();
-            out.commit(&obs.summary, false)?;
-            if let Some(l) = ctl.begin_step(&mut world)? {
-                world.set_leader(l);
-            }
-            let t_a = Instant::now();
-            world.sense(|i, j, d| obs.pair(i, j, d, collision_distance));
-            let sensing = t_a.elapsed();
-            ctl.torques(&mut world, &mut torques)?;
-            let t_c = Instant::now();
-            let events = ctl.events();
-            for e in &events {
-                *obs.summary.events.entry(e.kind.clone()).or_default() += 1;
-                out.event(e)?;
-            }
-            if let Some(d) = world.check_torques(&torques) {
-                obs.diverged(d);
-                return Ok(());
-            }
-            let m = obs.observe(&world);
-            obs.commands(&world, &torques);
-            out.step(&world, &torques, &m)?;
-            progress.observed(&world, &m, &events);
-            progress.step(&world);
-            if world.finished() {
-                ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
-                obs.summary.completed = true;
-                return Ok(());
-            }
-            if stop() {
-                ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
-                return Ok(());
-            }
-            let integrated = world.integrate(&torques);
-            ctl.world_time((sensing + t_c.elapsed()).as_nanos() as u64)?;
-            if let Err(d) = integrated {
-                obs.diverged(d);
-                return Ok(());
-            }
-        }
-    })();
+    let mut hooks = RunHooks {
+        out,
+        progress,
+        stop,
+        start,
+    };
+    let result = drive(&mut world, ctl, &mut obs, &mut hooks);
+    let out = hooks.out;
     // whatever happened, keep what was simulated
     obs.summary.wall_seconds = start.elapsed().as_secs_f64();
     if let Some(e) = out.failure() {
-        // the run stopped at the last step every file holds: not an error
-        // of the run, an outcome (exit code 4); the summary first, into
-        // the room kept for it, then the processes are told to stop
-        let write_error = Some(e.to_string());
-        obs.summary.processes = ctl.report();
-        if let Err(e) = out.finish(&obs.summary) {
-            eprintln!("warning: {e:#}");
-        }
-        if let Err(e) = ctl.finish(&world) {
-            eprintln!("warning: {e:#}");
-        }
-        obs.summary.completed = false;
-        return Ok(Outcome {
-            summary: obs.summary,
-            write_error,
-        });
+        return Ok(stopped_by_write(
+            e.to_string(),
+            obs.summary,
+            &world,
+            ctl,
+            out,
+        ));
     }
     let fin = ctl.finish(&world);
     obs.summary.processes = ctl.report();
@@ -224,6 +136,30 @@ pub fn run(
         summary: obs.summary,
         write_error: None,
     })
+}
+
+/// The run stopped at the last step every file holds: not an error of the
+/// run, an outcome (exit code 4); the summary first, into the room kept
+/// for it, then the processes are told to stop.
+fn stopped_by_write(
+    write_error: String,
+    mut summary: Summary,
+    world: &World,
+    ctl: &mut dyn Controllers,
+    out: &mut RunOutput,
+) -> Outcome {
+    summary.processes = ctl.report();
+    if let Err(e) = out.finish(&summary) {
+        eprintln!("warning: {e:#}");
+    }
+    if let Err(e) = ctl.finish(world) {
+        eprintln!("warning: {e:#}");
+    }
+    summary.completed = false;
+    Outcome {
+        summary,
+        write_error: Some(write_error),
+    }
 }
 
 /// A short human summary of a run.
@@ -301,7 +237,7 @@ pub fn describe(s: &Summary) -> String {
     }
     let count = |n: u64, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
     let d = &s.demand;
-    let peak = |p: Option<crate::observe::Peak>, unit: &str| {
+    let peak = |p: Option<crate::report::Peak>, unit: &str| {
         p.map_or("—".to_string(), |p| {
             format!(
                 "{:.4} {unit} (robot {}, t = {:.2} s)",

@@ -174,11 +174,8 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
             return Ok(exit::BAD_INPUT);
         }
     }
-    if a.mode.is_some() && scenario.reading.sampling == flock::scenario::Sampling::Continuous {
-        eprintln!(
-            "error: {}: reading.sampling = \"continuous\" works in the in-process engine only (--in-process); multi-process runs hold each torque over the step (zoh)",
-            a.scenario.display()
-        );
+    if let (Some(_), Err(e)) = (a.mode, world::pipeline::multi_process_allowed(&scenario)) {
+        eprintln!("error: {}: {e}", a.scenario.display());
         return Ok(exit::BAD_INPUT);
     }
     let period_ms = scenario.step * 1000.0;

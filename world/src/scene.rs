@@ -1,15 +1,13 @@
 //! What a person looks at in one step of a run: every robot's pose and
 //! status, the links, the leader, the β-agents and the flock's metrics —
 //! one [`Frame`], built from the live [`World`] (the live view, the MCAP
-//! log of a run) or from a finished run's files ([`recorded`]).
+//! log of a run) or from a finished run's files ([`crate::output::recorded`]).
 
 use crate::engine::{NeighbourKind, World};
-use crate::observe::{Event, StepMetrics};
+use crate::report::{Event, StepMetrics};
 use flock::model::Torque;
 use serde::Serialize;
 use std::collections::BTreeMap;
-
-pub mod recorded;
 
 /// What became of a robot's controller, as its events tell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Default)]

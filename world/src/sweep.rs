@@ -13,8 +13,8 @@
 //! headings from the documented SplitMix64 (`flock::random`), the same on
 //! every machine.
 //!
-//! Runs are independent; each is the loop of [`crate::run::run`] with the
-//! in-process controllers, without writing its files ([`run_summary`]).
+//! Runs are independent; each is the step pipeline of [`crate::run::run`]
+//! ([`crate::pipeline::drive`]) with nobody watching ([`run_summary`]).
 //! Rows are written in job order (combination, then seed), so the CSVs are
 //! the same whatever the number of threads; they hold no wall times.
 //!
@@ -24,10 +24,8 @@
 //! sweep's definition) and `scenario.toml` (a copy of the base scenario).
 
 use crate::engine::World;
-use crate::observe::{Observer, Summary};
-use crate::run::{Controllers, InProcess};
+use crate::report::Summary;
 use anyhow::{anyhow, bail, Context, Result};
-use flock::model::Torque;
 use flock::scenario::Scenario;
 use rayon::prelude::*;
 use std::fmt::Write as _;
@@ -568,41 +566,7 @@ impl Sweep {
 
 // ---------------------------------------------------------------- running
 
-/// Runs the world to its end with the in-process controllers and returns
-/// its summary, without writing any file: the loop of [`crate::run::run`]
-/// (begin step → sense → controllers → check → observe → end? → integrate)
-/// minus the output and the stop request. `tests/sweep.rs` checks that a
-/// sweep row equals the summary of the same `world run --in-process`.
-pub fn run_summary(mut world: World) -> Result<Summary> {
-    let start = std::time::Instant::now();
-    let mut ctl = InProcess;
-    let mut obs = Observer::new(&world, "in-process");
-    let mut torques: Vec<Torque> = vec![[0.0, 0.0]; world.n()];
-    let collision_distance = 2.0 * world.scenario.params.body_radius();
-    loop {
-        if let Some(l) = ctl.begin_step(&mut world)? {
-            world.set_leader(l);
-        }
-        world.sense(|i, j, d| obs.pair(i, j, d, collision_distance));
-        ctl.torques(&mut world, &mut torques)?;
-        if let Some(d) = world.check_torques(&torques) {
-            obs.diverged(d);
-            break;
-        }
-        obs.observe(&world);
-        obs.commands(&world, &torques);
-        if world.finished() {
-            obs.summary.completed = true;
-            break;
-        }
-        if let Err(d) = world.integrate(&torques) {
-            obs.diverged(d);
-            break;
-        }
-    }
-    obs.summary.wall_seconds = start.elapsed().as_secs_f64();
-    Ok(obs.summary)
-}
+pub use crate::pipeline::run_summary;
 
 // ---------------------------------------------------------------- rates
 

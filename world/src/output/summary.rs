@@ -3,7 +3,7 @@
 //! place, so that it is always whole.
 
 use super::WriteError;
-use crate::observe::Summary;
+use crate::report::Summary;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 

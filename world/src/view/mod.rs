@@ -8,8 +8,8 @@
 //! one that the newest frame replaces: the loop never waits for a browser.
 
 use crate::engine::World;
-use crate::observe::{Event, StepMetrics};
-use crate::scene::recorded::{Recorded, RecordedError};
+use crate::output::recorded::{Recorded, RecordedError};
+use crate::report::{Event, StepMetrics};
 use crate::scene::{Frame, StatusBook};
 use flock::Scenario;
 use serde_json::json;

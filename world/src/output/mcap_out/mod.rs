@@ -12,8 +12,8 @@
 //! Message times are the simulated times (t = 0 at 1970-01-01), so a run
 //! scrubs in Foxglove by its own clock.
 
-use crate::observe::{Event, StepMetrics};
-use crate::scene::recorded::{EventRow, Recorded, RecordedError};
+use crate::output::recorded::{EventRow, Recorded, RecordedError};
+use crate::report::{Event, StepMetrics};
 use crate::scene::{Frame, StatusBook};
 use flock::Scenario;
 use serde_json::{json, Map, Value};

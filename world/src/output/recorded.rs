@@ -7,8 +7,8 @@
 //! `--log-every 1` and a CSV or bincode log this gives the run's links
 //! exactly; with a thinner or an f32 (compact) log, nearly.
 
-use super::{Frame, MetricsView, RobotView, StatusBook};
 use crate::engine::World;
+use crate::scene::{Frame, MetricsView, RobotView, Status, StatusBook};
 use flock::links::Links;
 use flock::model::RobotState;
 use flock::Scenario;
@@ -36,7 +36,7 @@ pub enum RecordedError {
     #[error("{}: no trajectory log to read: {source}", dir.display())]
     Export {
         dir: PathBuf,
-        source: crate::output::ExportError,
+        source: super::ExportError,
     },
 }
 
@@ -85,7 +85,7 @@ impl Recorded {
             source,
         })?;
         if !dir.join("trajectory.csv").exists() {
-            crate::output::export_csv(dir).map_err(|source| RecordedError::Export {
+            super::export_csv(dir).map_err(|source| RecordedError::Export {
                 dir: dir.to_owned(),
                 source,
             })?;
@@ -228,7 +228,7 @@ fn set_world(
     // the lost agents' robots under policy `obstacle` keep no link; the
     // world turns them into obstacles from the step after the loss
     for (i, id) in w.scenario.ids.clone().into_iter().enumerate() {
-        let lost = book.of(id) == super::Status::Lost;
+        let lost = book.of(id) == Status::Lost;
         let as_obstacle = events
             .iter()
             .rev()

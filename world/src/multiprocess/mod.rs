@@ -10,7 +10,10 @@
 //!   keeps its previous torque (zero-order hold), limited by the safeguard
 //!   at its present state (`flock::hold`), and the miss is counted.
 
+mod collect;
+mod leader;
 mod liveness;
+mod pacing;
 
 use crate::dispatch::Window;
 use crate::engine::World;
@@ -22,11 +25,9 @@ use flock::body::Body;
 use flock::ipc::ports::WorldPorts;
 use flock::ipc::registry::{self, pid_alive, WorldRecord};
 use flock::ipc::RunName;
-use flock::leader::advance;
 use flock::model::Torque;
 use flock::msg::{
-    command, monotonic_ns, sleep_until_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, HELLO_STEP,
-    LEADER_ID, WORLD_ID,
+    command, monotonic_ns, LeaderRequest, NeighbourhoodHeader, WireLaw, LEADER_ID, WORLD_ID,
 };
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -128,20 +129,13 @@ pub struct MultiProcess {
     by_event: BTreeMap<usize, usize>,
     signalled: Vec<usize>,
     events: Vec<Event>,
-    // realtime
-    t0_ns: Option<u64>,
-    step_start_ns: u64,
-    late_starts: u64,
-    max_jitter_ns: u64,
-    late_streak: u64,
-    max_late_streak: u64,
-    start_late_ns: Option<u64>,
+    pacing: pacing::Pacing,
     // the leader
     leader_requested: Option<u64>,
     leader_state: Option<(u64, Body)>,
     leader_alive: bool,
     /// Steps in a row for which the live leader's state did not come.
-    leader_streak: u64,
+    leader_silence: leader::Silence,
     leader_pid: Option<u32>,
     /// The pids last written to the registry (for the scripts).
     known_pids: registry::KnownPids,
@@ -286,17 +280,11 @@ impl MultiProcess {
             by_event,
             signalled: Vec::new(),
             events: Vec::new(),
-            t0_ns: None,
-            step_start_ns: 0,
-            late_starts: 0,
-            max_jitter_ns: 0,
-            late_streak: 0,
-            max_late_streak: 0,
-            start_late_ns: None,
+            pacing: pacing::Pacing::default(),
             leader_requested: None,
             leader_state: None,
             leader_alive: true,
-            leader_streak: 0,
+            leader_silence: leader::Silence::default(),
             leader_pid: None,
             known_pids: registry::KnownPids::default(),
             leader_misses: 0,
@@ -481,28 +469,9 @@ impl Controllers for MultiProcess {
     fn begin_step(&mut self, w: &mut World) -> Result<Option<Body>> {
         let k = w.k;
         self.publish_pids();
-        if let Timing::Realtime { period, .. } = self.opts.timing {
-            let p = period.as_nanos() as u64;
-            let t0 = *self.t0_ns.get_or_insert_with(monotonic_ns);
-            let target = t0 + k * p;
-            let mut now = monotonic_ns();
-            while now < target {
-                sleep_until_ns(target);
-                now = monotonic_ns();
-            }
-            let late = now - target;
-            self.max_jitter_ns = self.max_jitter_ns.max(late);
-            if late > p {
-                self.late_starts += 1;
-                self.late_streak += 1;
-                self.max_late_streak = self.max_late_streak.max(self.late_streak);
-            } else {
-                self.late_streak = 0;
-            }
-            self.start_late_ns = Some(late);
-            self.step_start_ns = target;
-        } else {
-            self.step_start_ns = monotonic_ns();
+        match self.opts.timing {
+            Timing::Realtime { period, .. } => self.pacing.begin_at(k, period.as_nanos() as u64),
+            Timing::Lockstep => self.pacing.begin_now(),
         }
         // what a background listing found (a process that never told its pid)
         self.take_listing(w);
@@ -553,42 +522,74 @@ impl Controllers for MultiProcess {
             // late, or gone? a dead pid is cheap to see
             self.check_liveness(w, false);
         }
+        Ok(self.leader_of_step(w, k))
+    }
+
+    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
+        self.torques_of_step(w, torques)
+    }
+
+    fn world_time(&mut self, ns: u64) -> Result<()> {
+        self.latency.world_time(ns)
+    }
+
+    fn log_files(&mut self) -> Vec<crate::output::BlockFile> {
+        self.latency.files()
+    }
+
+    fn events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+
+    fn finish(&mut self, w: &World) -> Result<()> {
+        self.finish_run(w)
+    }
+
+    fn report(&self) -> Option<ProcessReport> {
+        Some(self.process_report())
+    }
+}
+
+impl MultiProcess {
+    /// The leader's state at step k once its wait is over (see
+    /// [`leader::leader_at`]), counting a miss and an unresponsive leader.
+    fn leader_of_step(&mut self, w: &World, k: u64) -> Option<Body> {
         let in_hand = matches!(self.leader_state, Some((s, _)) if s == k);
-        if in_hand {
-            self.leader_streak = 0;
-        } else if self.leader_alive {
-            self.leader_streak += 1;
-            if self.leader_streak >= self.opts.unresponsive_after {
-                // alive (its pid is) but silent: stopped or hung
-                self.leader_alive = false;
-                self.leader_streak = 0;
-                let n = self.opts.unresponsive_after;
-                self.event(
-                    w,
-                    "leader_unresponsive",
-                    None,
-                    format!("no state for {n} steps; extrapolating the leader from its last state"),
-                );
-            }
+        if (in_hand || self.leader_alive)
+            && self
+                .leader_silence
+                .step(in_hand, self.opts.unresponsive_after)
+        {
+            // alive (its pid is) but silent: stopped or hung
+            self.leader_alive = false;
+            let n = self.opts.unresponsive_after;
+            self.event(
+                w,
+                "leader_unresponsive",
+                None,
+                format!("no state for {n} steps; extrapolating the leader from its last state"),
+            );
         }
-        match self.leader_state {
-            Some((s, b)) if s == k => Ok(Some(b)),
-            Some((s, b)) => {
+        let sc = &w.scenario;
+        let last = self.leader_state.map(|(s, b)| (s, sc.time(s), b));
+        match leader::leader_at(last, k, sc.time(k), sc.params.d) {
+            leader::LeaderAt::InTime(b) => Some(b),
+            // dead or late: extrapolated by its own kinematics
+            leader::LeaderAt::Extrapolated(b) => {
                 self.leader_misses += 1;
-                // dead or late: extrapolate by its own kinematics
-                let dt = w.scenario.time(k) - w.scenario.time(s);
-                Ok(Some(advance(b, dt, w.scenario.params.d)))
+                Some(b)
             }
-            None => {
-                // never heard of: the scenario's profile at t_k
+            // never heard of: the scenario's profile at t_k
+            leader::LeaderAt::Unknown => {
                 self.leader_misses += 1;
-                Ok(w.leader_profile()
-                    .map(|p| p.state_at(w.t(), w.scenario.params.d)))
+                w.leader_profile().map(|p| p.state_at(w.t(), sc.params.d))
             }
         }
     }
 
-    fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
+    /// Sends every live agent its neighbourhood, takes the torques in
+    /// until each answered or the deadline, then holds the missed ones.
+    fn torques_of_step(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
         let k = w.k;
         let broadcast = w.leader_broadcast();
         let t_pub = monotonic_ns();
@@ -609,7 +610,7 @@ impl Controllers for MultiProcess {
         }
         let deadline = match self.opts.timing {
             Timing::Realtime { period, margin } => {
-                let scheduled = self.step_start_ns + (period - margin).as_nanos() as u64;
+                let scheduled = self.pacing.step_start_ns + (period - margin).as_nanos() as u64;
                 Some(scheduled.max(monotonic_ns() + LATE_WINDOW.as_nanos() as u64))
             }
             Timing::Lockstep => None,
@@ -664,37 +665,22 @@ impl Controllers for MultiProcess {
                 if !self.agents[a].alive {
                     continue; // its hello is taken at the next step
                 }
-                let mut fresh = None;
-                let mut rejected: Vec<String> = Vec::new();
-                let mut pid = None;
-                let mut stamps = None;
                 let t_recv = monotonic_ns();
-                self.ports.drain_torques(a, |m| {
-                    pid = Some(m.pid);
-                    if m.step == HELLO_STEP {
-                        // a hello: nothing to apply
-                    } else if m.step != k {
-                        rejected.push(format!("torque for step {}, not {k}", m.step));
-                        // a torque for a future step is this step's (bad)
-                        // answer: lockstep need not wait for another one. A
-                        // late one for an earlier step is followed by the real one.
-                        if lockstep && m.step > k && fresh.is_none() {
-                            fresh = Some(None);
-                        }
-                    } else if !(m.tau[0].is_finite() && m.tau[1].is_finite()) {
-                        // an answer for this step, but not one to apply
-                        rejected.push(format!("non-finite torque {:?}", m.tau));
-                        fresh = Some(None);
-                    } else {
-                        fresh = Some(Some((m.tau, m.u_demanded, m.safeguarded != 0)));
-                        stamps = Some(Timestamps {
-                            world_publish: m.t_world_publish_ns,
-                            agent_receive: m.t_receive_ns,
-                            agent_publish: m.t_publish_ns,
-                            world_receive: t_recv,
-                        });
-                    }
-                })?;
+                let mut got = collect::Drained::default();
+                self.ports.drain_torques(a, |m| got.take(&m, k, lockstep))?;
+                let collect::Drained {
+                    answer: fresh,
+                    rejected,
+                    pid,
+                    stamps,
+                } = got;
+                let stamps =
+                    stamps.map(|[world_publish, agent_receive, agent_publish]| Timestamps {
+                        world_publish,
+                        agent_receive,
+                        agent_publish,
+                        world_receive: t_recv,
+                    });
                 if !rejected.is_empty() {
                     self.rejected_torques += rejected.len() as u64;
                     let id = self.agents[a].id;
@@ -827,7 +813,7 @@ impl Controllers for MultiProcess {
         }
         self.latency.step(
             k,
-            self.start_late_ns,
+            self.pacing.start_late_ns,
             (wait_us * 1e3) as u64,
             answered,
             step_misses,
@@ -837,19 +823,8 @@ impl Controllers for MultiProcess {
         Ok(())
     }
 
-    fn world_time(&mut self, ns: u64) -> Result<()> {
-        self.latency.world_time(ns)
-    }
-
-    fn log_files(&mut self) -> Vec<crate::output::BlockFile> {
-        self.latency.files()
-    }
-
-    fn events(&mut self) -> Vec<Event> {
-        std::mem::take(&mut self.events)
-    }
-
-    fn finish(&mut self, _w: &World) -> Result<()> {
+    /// Writes `latency.json` and tells every process the run is over.
+    fn finish_run(&mut self, _w: &World) -> Result<()> {
         // (the processes are told to stop even if this fails: a full disk)
         let written = self
             .latency
@@ -886,11 +861,12 @@ impl Controllers for MultiProcess {
         written
     }
 
-    fn report(&self) -> Option<ProcessReport> {
+    /// The figures of the processes for the summary.
+    fn process_report(&self) -> ProcessReport {
         let misses: u64 = self.agents.iter().map(|a| a.misses).sum();
         // one pass over the histograms (per agent too)
         let latency = self.latency.report();
-        Some(ProcessReport {
+        ProcessReport {
             run: self.opts.run.to_string(),
             timing: self.opts.timing.name().to_string(),
             dispatch_window: self.opts.window.to_string(),
@@ -911,9 +887,9 @@ impl Controllers for MultiProcess {
                 .collect(),
             rejected_torques: self.rejected_torques,
             refused_claims: self.refused_claims,
-            late_step_starts: self.late_starts,
-            max_late_streak: self.max_late_streak,
-            max_start_jitter_ms: self.max_jitter_ns as f64 / 1e6,
+            late_step_starts: self.pacing.late_starts,
+            max_late_streak: self.pacing.max_late_streak,
+            max_start_jitter_ms: self.pacing.max_jitter_ns as f64 / 1e6,
             leader_misses: self.leader_misses,
             never_controlled: self
                 .agents
@@ -924,6 +900,6 @@ impl Controllers for MultiProcess {
             lost_policy: self.opts.lost,
             steps_meeting_deadline: latency.steps_meeting_deadline,
             latency: latency.run,
-        })
+        }
     }
 }

@@ -63,20 +63,15 @@ impl RobotState {
 /// reduced dynamics `M̃ v̇_p + Ṽ(ω) v_p = B̃ τ` (4-8)–(4-10).
 pub fn derivative(s: &RobotState, tau: Torque, p: &RobotParams) -> RobotState {
     let (sin, cos) = s.theta.sin_cos();
-    let mm = p.mass_matrix();
-    let md = p.m * p.d;
-    // B̃ τ = (1/R) [τ_R + τ_L, L (τ_R − τ_L)]   (4-10)
-    let b1 = (tau[0] + tau[1]) / p.wheel_radius;
-    let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius;
-    // Ṽ(ω) v_p = [−m d ω², m d ω v]
+    let [v_dot, omega_dot] = acceleration_of_torque(tau, s.v, s.omega, p);
     RobotState {
         x: s.v * cos - p.d * s.omega * sin,
         y: s.v * sin + p.d * s.omega * cos,
         theta: s.omega,
         phi_r: (s.v + p.half_axle * s.omega) / p.wheel_radius,
         phi_l: (s.v - p.half_axle * s.omega) / p.wheel_radius,
-        v: (b1 + md * s.omega * s.omega) / mm[0],
-        omega: (b2 - md * s.omega * s.v) / mm[1],
+        v: v_dot,
+        omega: omega_dot,
     }
 }
 
@@ -99,13 +94,13 @@ pub fn computed_torque(u: [f64; 2], v: f64, omega: f64, p: &RobotParams) -> Torq
 pub fn acceleration_of_torque(tau: Torque, v: f64, omega: f64, p: &RobotParams) -> [f64; 2] {
     let mm = p.mass_matrix();
     let md = p.m * p.d;
-    let r = p.wheel_radius;
-    let l2 = 2.0 * p.half_axle;
-    let w1 = (tau[0] + tau[1]) / r;
-    let w2 = (tau[0] - tau[1]) * l2 / (2.0 * r);
+    // B̃ τ = (1/R) [τ_R + τ_L, L (τ_R − τ_L)]   (4-10)
+    let b1 = (tau[0] + tau[1]) / p.wheel_radius;
+    let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius;
+    // Ṽ(ω) v_p = [−m d ω², m d ω v]
     [
-        (w1 + md * omega * omega) / mm[0],
-        (w2 - md * omega * v) / mm[1],
+        (b1 + md * omega * omega) / mm[0],
+        (b2 - md * omega * v) / mm[1],
     ]
 }
 

@@ -13,11 +13,11 @@
 
 use flock::beta::Obstacle;
 use flock::body::Body;
-use flock::control::{torque, Algorithm, View};
+use flock::control::{torque_at, Algorithm, View};
 use flock::grid::dist;
 use flock::leader::LeaderProfile;
 use flock::links::Links;
-use flock::model::{derivative, rk4_step, RobotState, Torque};
+use flock::model::{derivative_at, rk4_combine, rk4_stage, rk4_step_at, RobotState, Torque};
 use flock::scenario::{Sampling, Scenario};
 
 /// Flocks at least this large have their control laws (and their
@@ -157,6 +157,9 @@ pub struct World {
     pub demand: Vec<Demand>,
     nb: Neighbourhoods,
     points: Vec<[f64; 2]>,
+    /// (θ, sin θ, cos θ) of every robot when it was last sensed: the control
+    /// law and the first RK4 stage at t_k share them.
+    headings: Vec<(f64, f64, f64)>,
     sensed: bool,
 }
 
@@ -175,6 +178,7 @@ impl World {
             demand: vec![Demand::default(); n],
             nb: Neighbourhoods::default(),
             points: robots.iter().map(|r| r.p()).collect(),
+            headings: Vec::new(),
             robots,
             sensed: false,
             scenario,
@@ -233,16 +237,15 @@ impl World {
         for d in &mut self.demand {
             d.fresh = false;
         }
+        self.sense_headings();
         let (active, obstacle) = (&self.active, &self.as_obstacle);
         let act = |i: usize| active[i] && !obstacle[i];
         if !self.sensed {
             let sc = &self.scenario;
             // t = 0: every pair closer than R_s is linked
-            self.links = Links::initial(&self.points, sc.r_s, sc.hysteresis, act);
+            self.links =
+                Links::initial_with_pairs(&self.points, sc.r_s, sc.hysteresis, act, &mut pair);
             self.initial_edges = self.links.edges().collect();
-            self.links
-                .grid()
-                .for_each_pair_within(&self.points, sc.r_s, &mut pair);
             self.sensed = true;
         } else {
             self.links.update(&self.points, act, &mut pair);
@@ -262,6 +265,35 @@ impl World {
             }
         }
         self.build_neighbourhoods();
+    }
+
+    /// (sin θ, cos θ) of every robot at t_k, once per step.
+    fn sense_headings(&mut self) {
+        let one = |r: &RobotState| {
+            let (s, c) = r.theta.sin_cos();
+            (r.theta, s, c)
+        };
+        self.headings.clear();
+        if self.robots.len() >= PARALLEL_FROM {
+            use rayon::prelude::*;
+            self.robots
+                .par_iter()
+                .map(one)
+                .collect_into_vec(&mut self.headings);
+        } else {
+            self.headings.extend(self.robots.iter().map(one));
+        }
+    }
+
+    /// (sin θ_i, cos θ_i) of robot i's present heading: the one computed
+    /// when it was sensed while θ_i is still that one (the same bits as
+    /// computing it again).
+    pub fn heading(&self, i: usize) -> (f64, f64) {
+        let theta = self.robots[i].theta;
+        match self.headings.get(i) {
+            Some(&(t, s, c)) if t.to_bits() == theta.to_bits() => (s, c),
+            _ => theta.sin_cos(),
+        }
     }
 
     fn build_neighbourhoods(&mut self) {
@@ -371,9 +403,9 @@ impl World {
         let h = sc.step;
         let next: Vec<RobotState> = match sc.reading.sampling {
             Sampling::Zoh => {
-                let one = |((s, &tau), &a): ((&RobotState, &Torque), &bool)| {
-                    if a {
-                        rk4_step(s, tau, h, &sc.params)
+                let one = |(i, (s, &tau)): (usize, (&RobotState, &Torque))| {
+                    if self.active[i] {
+                        rk4_step_at(s, tau, h, &sc.params, self.heading(i))
                     } else {
                         *s
                     }
@@ -385,14 +417,14 @@ impl World {
                     self.robots
                         .par_iter()
                         .zip(torques)
-                        .zip(&self.active)
+                        .enumerate()
                         .map(one)
                         .collect()
                 } else {
                     self.robots
                         .iter()
                         .zip(torques)
-                        .zip(&self.active)
+                        .enumerate()
                         .map(one)
                         .collect()
                 }
@@ -443,19 +475,6 @@ fn lost_robot_beta(sc: &Scenario, centre: [f64; 2], me: &RobotState) -> Body {
     disc.beta_agent(me, sc.params.d, sc.reading.beta_velocity)
 }
 
-/// `s + a k`, component by component (as [`flock::model::rk4_step_with`]).
-fn axpy(s: &RobotState, k: &RobotState, a: f64) -> RobotState {
-    RobotState {
-        x: s.x + a * k.x,
-        y: s.y + a * k.y,
-        theta: s.theta + a * k.theta,
-        phi_r: s.phi_r + a * k.phi_r,
-        phi_l: s.phi_l + a * k.phi_l,
-        v: s.v + a * k.v,
-        omega: s.omega + a * k.omega,
-    }
-}
-
 impl World {
     /// One classic RK4 step of the whole flock with the control law
     /// re-evaluated at every stage: continuous-time control, against the
@@ -473,9 +492,10 @@ impl World {
     ///   in algorithm 3 the broadcast p_0 at the stage's time.
     /// - Removed robots do not move.
     ///
-    /// The arithmetic per component is that of [`flock::model::rk4_step`],
-    /// so a law that did not depend on the state would give the ZOH step
-    /// bit for bit.
+    /// The stages and the combination are [`flock::model::rk4_stage`] and
+    /// [`flock::model::rk4_combine`], as in [`flock::model::rk4_step`], so
+    /// a law that did not depend on the state would give the ZOH step bit
+    /// for bit.
     pub fn continuous_step(&self, torques: &[Torque]) -> Vec<RobotState> {
         let sc = &self.scenario;
         let h = sc.step;
@@ -486,17 +506,17 @@ impl World {
         let k1: Vec<RobotState> = y
             .iter()
             .zip(torques)
-            .zip(&self.active)
-            .map(|((s, &tau), &a)| {
-                if a {
-                    derivative(s, tau, p)
+            .enumerate()
+            .map(|(i, (s, &tau))| {
+                if self.active[i] {
+                    derivative_at(s, tau, p, self.heading(i))
                 } else {
                     RobotState::default()
                 }
             })
             .collect();
         let stage = |k: &[RobotState], a: f64| -> Vec<RobotState> {
-            y.iter().zip(k).map(|(s, k)| axpy(s, k, a)).collect()
+            y.iter().zip(k).map(|(s, k)| rk4_stage(s, k, a)).collect()
         };
         let y2 = stage(&k1, 0.5 * h);
         let k2 = self.stage_derivatives(&y2, t0 + 0.5 * h, &mut buf);
@@ -504,24 +524,12 @@ impl World {
         let k3 = self.stage_derivatives(&y3, t0 + 0.5 * h, &mut buf);
         let y4 = stage(&k3, h);
         let k4 = self.stage_derivatives(&y4, t0 + h, &mut buf);
-        let w = h / 6.0;
         (0..y.len())
             .map(|i| {
                 if !self.active[i] {
                     return y[i];
                 }
-                let (s, a, b, c, d) = (&y[i], &k1[i], &k2[i], &k3[i], &k4[i]);
-                let f =
-                    |y: f64, a: f64, b: f64, c: f64, d: f64| y + w * (a + 2.0 * b + 2.0 * c + d);
-                RobotState {
-                    x: f(s.x, a.x, b.x, c.x, d.x),
-                    y: f(s.y, a.y, b.y, c.y, d.y),
-                    theta: f(s.theta, a.theta, b.theta, c.theta, d.theta),
-                    phi_r: f(s.phi_r, a.phi_r, b.phi_r, c.phi_r, d.phi_r),
-                    phi_l: f(s.phi_l, a.phi_l, b.phi_l, c.phi_l, d.phi_l),
-                    v: f(s.v, a.v, b.v, c.v, d.v),
-                    omega: f(s.omega, a.omega, b.omega, c.omega, d.omega),
-                }
+                rk4_combine(&y[i], [&k1[i], &k2[i], &k3[i], &k4[i]], h)
             })
             .collect()
     }
@@ -569,7 +577,9 @@ impl World {
                     repulsive: self.repulsive(i),
                     links: self.nb.links(i),
                 };
-                derivative(me, torque(&sc.law, &view), &sc.params)
+                // one sin/cos of the stage's heading for the law and the dynamics
+                let heading = me.theta.sin_cos();
+                derivative_at(me, torque_at(&sc.law, &view, heading), &sc.params, heading)
             })
             .collect()
     }

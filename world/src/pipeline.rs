@@ -14,7 +14,7 @@ use crate::observe::Observer;
 use crate::report::{Event, ProcessReport, StepMetrics, Summary};
 use anyhow::Result;
 use flock::body::Body;
-use flock::control::command;
+use flock::control::command_at;
 use flock::model::Torque;
 use flock::scenario::{Sampling, Scenario};
 use std::time::Instant;
@@ -71,7 +71,7 @@ impl Controllers for InProcess {
         let view = &*w;
         let one = |(i, (tau, d)): (usize, (&mut Torque, &mut Demand))| {
             if view.member(i) {
-                let c = command(law, &view.view(i));
+                let c = command_at(law, &view.view(i), view.heading(i));
                 *tau = c.tau;
                 *d = Demand::of(&c);
             }

@@ -27,7 +27,11 @@ impl Body {
     /// Velocity ṗ of the sensed point (the centre of mass, `d` ahead of the
     /// axle), from (4-7).
     pub fn com_velocity(&self, d: f64) -> [f64; 2] {
-        let (sin, cos) = self.theta.sin_cos();
+        self.com_velocity_at(d, self.theta.sin_cos())
+    }
+
+    /// [`Body::com_velocity`] with (sin θ, cos θ) given.
+    pub fn com_velocity_at(&self, d: f64, (sin, cos): (f64, f64)) -> [f64; 2] {
         [
             self.v * cos - d * self.omega * sin,
             self.v * sin + d * self.omega * cos,

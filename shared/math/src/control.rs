@@ -108,10 +108,9 @@ pub struct View<'a> {
 /// Desired pseudo-acceleration u_i = [u_1i, u_2i] = v̇_p,i, (5-5)/(6-4)/(7-3),
 /// with the safeguard's β-agent and degree rules but without its clamp;
 /// the second value says whether those rules changed anything.
-fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
+fn demanded(law: &Law, view: &View, (sin, cos): (f64, f64)) -> ([f64; 2], bool) {
     let me = view.own;
     let sg = &law.safeguard;
-    let (sin, cos) = me.theta.sin_cos();
     let t = [cos, sin];
     let n = [-sin, cos];
     let mut g = [0.0, 0.0];
@@ -127,7 +126,7 @@ fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
             acted |= attracting;
             grad
         } else if sg.lookahead_margin > 0.0 && j < links {
-            let (grad, ahead) = lookahead_gradient(law, &me, nb, p_ij);
+            let (grad, ahead) = lookahead_gradient(law, &me, (sin, cos), nb, p_ij);
             if ahead
                 && sg.lookahead_links == LookaheadLinks::Lone
                 && closes_a_triangle(law, &view.neighbours[..links], j)
@@ -182,11 +181,28 @@ fn demanded(law: &Law, view: &View) -> ([f64; 2], bool) {
 /// step h, ∂φ/∂p_i is taken at that margin, in the direction the pair will
 /// have: a link that would jump over the barrier within one sample is
 /// pulled by the barrier's value just inside it. The gradient at t_k
-/// otherwise (the law as it is). Whether the look-ahead acted.
-fn lookahead_gradient(law: &Law, me: &Body, nb: &Body, p_ij: [f64; 2]) -> ([f64; 2], bool) {
+/// otherwise (the law as it is). Whether the look-ahead acted. `heading`:
+/// (sin θ_i, cos θ_i).
+fn lookahead_gradient(
+    law: &Law,
+    me: &Body,
+    heading: (f64, f64),
+    nb: &Body,
+    p_ij: [f64; 2],
+) -> ([f64; 2], bool) {
     let d = law.params.d;
     let h = law.safeguard.h;
-    let (a, b) = (me.com_velocity(d), nb.com_velocity(d));
+    let cap = law.apf.bound_distance() - law.safeguard.lookahead_margin;
+    // a pair that cannot reach the cap within one held step whatever its
+    // headings (|ṗ| ≤ |v| + d |ω| for each end, and a margin far above the
+    // rounding of what follows) gets the law as it is, as below, without
+    // the sines and cosines of the neighbour's heading
+    let now2 = p_ij[0] * p_ij[0] + p_ij[1] * p_ij[1];
+    let reach = h * (me.v.abs() + nb.v.abs() + d.abs() * (me.omega.abs() + nb.omega.abs()));
+    if h > 0.0 && (now2.sqrt() + reach) * (1.0 + 1e-9) + 1e-9 <= cap {
+        return (law.apf.gradient(p_ij), false);
+    }
+    let (a, b) = (me.com_velocity_at(d, heading), nb.com_velocity(d));
     let mut q = [p_ij[0] + h * (a[0] - b[0]), p_ij[1] + h * (a[1] - b[1])];
     let (now, next) = (p_ij[0].hypot(p_ij[1]), q[0].hypot(q[1]));
     // only a pair that is moving apart where the potential already pulls
@@ -194,7 +210,6 @@ fn lookahead_gradient(law: &Law, me: &Body, nb: &Body, p_ij: [f64; 2]) -> ([f64;
     if next <= now || h <= 0.0 || law.apf.dphi(law.apf.argument(p_ij)) <= 0.0 {
         return (law.apf.gradient(p_ij), false);
     }
-    let cap = law.apf.bound_distance() - law.safeguard.lookahead_margin;
     if next <= cap {
         // the step stays clear of the barrier: the law as it is
         return (law.apf.gradient(p_ij), false);
@@ -224,13 +239,13 @@ fn closes_a_triangle(law: &Law, linked: &[Body], j: usize) -> bool {
 /// (5-5)/(6-4)/(7-3) under the safeguard (with [`Safeguard::OFF`], the
 /// thesis's law itself).
 pub fn acceleration(law: &Law, view: &View) -> [f64; 2] {
-    limited(law, view).0
+    limited(law, view, view.own.theta.sin_cos()).0
 }
 
 /// u_i after the safeguard's limits, u_i as demanded, and whether any part
 /// of the safeguard acted.
-fn limited(law: &Law, view: &View) -> ([f64; 2], [f64; 2], bool) {
-    let (u_demanded, acted) = demanded(law, view);
+fn limited(law: &Law, view: &View, heading: (f64, f64)) -> ([f64; 2], [f64; 2], bool) {
+    let (u_demanded, acted) = demanded(law, view, heading);
     let (u, clamped) = law.safeguard.limit(u_demanded, view.own.v, view.own.omega);
     (u, u_demanded, acted || clamped)
 }
@@ -238,7 +253,14 @@ fn limited(law: &Law, view: &View) -> ([f64; 2], [f64; 2], bool) {
 /// The whole command of robot i: torques τ_i = B̃⁻¹ (M̃ u_i + Ṽ(ω_i) v_p,i),
 /// (5-2), with u_i from [`acceleration`], and what the law demanded.
 pub fn command(law: &Law, view: &View) -> Command {
-    let (u, u_demanded, safeguarded) = limited(law, view);
+    command_at(law, view, view.own.theta.sin_cos())
+}
+
+/// [`command`] with `heading` = (sin θ_i, cos θ_i) of the robot's own
+/// heading given (the caller needs them for the dynamics at the same
+/// state): the same bits.
+pub fn command_at(law: &Law, view: &View, heading: (f64, f64)) -> Command {
+    let (u, u_demanded, safeguarded) = limited(law, view, heading);
     Command {
         tau: computed_torque(u, view.own.v, view.own.omega, &law.params),
         u_demanded,
@@ -250,6 +272,11 @@ pub fn command(law: &Law, view: &View) -> Command {
 /// [`acceleration`].
 pub fn torque(law: &Law, view: &View) -> Torque {
     command(law, view).tau
+}
+
+/// [`torque`] with (sin θ_i, cos θ_i) given, as [`command_at`].
+pub fn torque_at(law: &Law, view: &View, heading: (f64, f64)) -> Torque {
+    command_at(law, view, heading).tau
 }
 
 #[cfg(test)]
@@ -675,5 +702,68 @@ mod tests {
         };
         let u = acceleration(&l, &v);
         assert!(u[1] > 0.0 && u[0].abs() < 1e-9, "{u:?}");
+    }
+
+    /// The look-ahead gradient as it was written before its shortcut for
+    /// pairs that cannot reach the cap (the reference of the next test).
+    fn lookahead_unpruned(law: &Law, me: &Body, nb: &Body, p_ij: [f64; 2]) -> ([f64; 2], bool) {
+        let (d, h) = (law.params.d, law.safeguard.h);
+        let (a, b) = (me.com_velocity(d), nb.com_velocity(d));
+        let mut q = [p_ij[0] + h * (a[0] - b[0]), p_ij[1] + h * (a[1] - b[1])];
+        let (now, next) = (p_ij[0].hypot(p_ij[1]), q[0].hypot(q[1]));
+        if next <= now || h <= 0.0 || law.apf.dphi(law.apf.argument(p_ij)) <= 0.0 {
+            return (law.apf.gradient(p_ij), false);
+        }
+        let cap = law.apf.bound_distance() - law.safeguard.lookahead_margin;
+        if next <= cap {
+            return (law.apf.gradient(p_ij), false);
+        }
+        q = [q[0] * cap / next, q[1] * cap / next];
+        let g = law.apf.gradient(q);
+        if g[0].is_finite() && g[1].is_finite() {
+            (g, true)
+        } else {
+            (law.apf.gradient(p_ij), false)
+        }
+    }
+
+    #[test]
+    fn the_look_ahead_shortcut_changes_no_bit() {
+        let mut rng = crate::random::SplitMix64::new(99);
+        let mut acted = 0;
+        for case in 0..20_000 {
+            let mut l = if case % 2 == 0 {
+                law()
+            } else {
+                apf2_law(Safeguard::OFF)
+            };
+            l.safeguard.h = [0.01, 0.05, 0.0][case % 3];
+            l.safeguard.lookahead_margin = [0.001, 0.05][case % 2];
+            let body = |rng: &mut crate::random::SplitMix64, p: [f64; 2]| Body {
+                p,
+                theta: rng.heading(),
+                v: rng.symmetric(3.0),
+                omega: rng.symmetric(4.0),
+            };
+            let me = body(&mut rng, [0.0, 0.0]);
+            // distances up to R_s, many near it where the look-ahead acts
+            let r = if case % 4 == 0 {
+                3.0 * rng.next_f64()
+            } else {
+                3.0 - 0.1 * rng.next_f64()
+            };
+            let a = rng.heading();
+            let nb = body(&mut rng, [r * a.cos(), r * a.sin()]);
+            let p_ij = [me.p[0] - nb.p[0], me.p[1] - nb.p[1]];
+            let got = lookahead_gradient(&l, &me, me.theta.sin_cos(), &nb, p_ij);
+            let want = lookahead_unpruned(&l, &me, &nb, p_ij);
+            assert_eq!(
+                (got.0.map(f64::to_bits), got.1),
+                (want.0.map(f64::to_bits), want.1),
+                "case {case}"
+            );
+            acted += got.1 as u32;
+        }
+        assert!(acted > 100, "the look-ahead acted in {acted} cases only");
     }
 }

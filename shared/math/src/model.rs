@@ -62,7 +62,18 @@ impl RobotState {
 /// Time derivative of the state under torque `tau`: kinematics (4-7) and the
 /// reduced dynamics `M̃ v̇_p + Ṽ(ω) v_p = B̃ τ` (4-8)–(4-10).
 pub fn derivative(s: &RobotState, tau: Torque, p: &RobotParams) -> RobotState {
-    let (sin, cos) = s.theta.sin_cos();
+    derivative_at(s, tau, p, s.theta.sin_cos())
+}
+
+/// [`derivative`] with `(sin θ, cos θ)` of the state's heading given (the
+/// caller computed them already, for the control law at the same state):
+/// the same bits.
+pub fn derivative_at(
+    s: &RobotState,
+    tau: Torque,
+    p: &RobotParams,
+    (sin, cos): (f64, f64),
+) -> RobotState {
     let [v_dot, omega_dot] = acceleration_of_torque(tau, s.v, s.omega, p);
     RobotState {
         x: s.v * cos - p.d * s.omega * sin,
@@ -111,12 +122,22 @@ pub fn brake_torque(s: &RobotState, t_b: f64, p: &RobotParams) -> Torque {
     computed_torque([-s.v / t_b, -s.omega / t_b], s.v, s.omega, p)
 }
 
-fn axpy(a: [f64; 7], k: [f64; 7], h: f64) -> [f64; 7] {
-    let mut o = a;
-    for i in 0..7 {
-        o[i] += h * k[i];
-    }
-    o
+/// The state of an RK4 stage, `y + a k`, component by component.
+pub fn rk4_stage(y: &RobotState, k: &RobotState, a: f64) -> RobotState {
+    let (y, k) = (y.to_array(), k.to_array());
+    RobotState::from_array(std::array::from_fn(|i| y[i] + a * k[i]))
+}
+
+/// The classic RK4 combination `y + h/6 (k1 + 2 k2 + 2 k3 + k4)`, component
+/// by component: the one place it is written (the held-torque step and the
+/// continuous-time step of the world both end here).
+pub fn rk4_combine(y: &RobotState, k: [&RobotState; 4], h: f64) -> RobotState {
+    let y = y.to_array();
+    let [k1, k2, k3, k4] = k.map(|k| k.to_array());
+    let w = h / 6.0;
+    RobotState::from_array(std::array::from_fn(|i| {
+        y[i] + w * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    }))
 }
 
 /// One classic RK4 step of length `h` with `tau` held constant over the step
@@ -125,23 +146,35 @@ pub fn rk4_step(s: &RobotState, tau: Torque, h: f64, p: &RobotParams) -> RobotSt
     rk4_step_with(s, h, |st| derivative(st, tau, p))
 }
 
+/// [`rk4_step`] with `(sin θ, cos θ)` of the starting heading given (the
+/// control law at t_k computed them): the same bits, one sin/cos fewer.
+pub fn rk4_step_at(
+    s: &RobotState,
+    tau: Torque,
+    h: f64,
+    p: &RobotParams,
+    heading: (f64, f64),
+) -> RobotState {
+    let mut first = Some(heading);
+    rk4_step_with(s, h, |st| match first.take() {
+        Some(sc) => derivative_at(st, tau, p, sc),
+        None => derivative(st, tau, p),
+    })
+}
+
 /// One classic RK4 step of a state with an arbitrary right-hand side (used for
 /// continuous-time control, where the torque is re-evaluated in every stage).
+/// `f` is called for the stages in order, the first at `s` itself.
 pub fn rk4_step_with(
     s: &RobotState,
     h: f64,
     mut f: impl FnMut(&RobotState) -> RobotState,
 ) -> RobotState {
-    let y = s.to_array();
-    let k1 = f(s).to_array();
-    let k2 = f(&RobotState::from_array(axpy(y, k1, 0.5 * h))).to_array();
-    let k3 = f(&RobotState::from_array(axpy(y, k2, 0.5 * h))).to_array();
-    let k4 = f(&RobotState::from_array(axpy(y, k3, h))).to_array();
-    let mut o = y;
-    for i in 0..7 {
-        o[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-    }
-    RobotState::from_array(o)
+    let k1 = f(s);
+    let k2 = f(&rk4_stage(s, &k1, 0.5 * h));
+    let k3 = f(&rk4_stage(s, &k2, 0.5 * h));
+    let k4 = f(&rk4_stage(s, &k3, h));
+    rk4_combine(s, [&k1, &k2, &k3, &k4], h)
 }
 
 #[cfg(test)]

@@ -190,7 +190,7 @@ pub fn rk4_step_shifted(
 /// left out is below 3·10⁻¹⁸ for |δ| ≤ 1/4); `shifted` = θ + δ as the caller
 /// computed it, whose own sin/cos are taken when |δ| > 1/4.
 pub fn sin_cos_shifted((s, c): (f64, f64), shifted: f64, delta: f64) -> (f64, f64) {
-    if !(delta.abs() <= 0.25) {
+    if delta.is_nan() || delta.abs() > 0.25 {
         return shifted.sin_cos();
     }
     let d2 = delta * delta;

@@ -17,7 +17,7 @@ use flock::control::{Algorithm, View};
 use flock::grid::dist;
 use flock::leader::LeaderProfile;
 use flock::links::Links;
-use flock::model::{rk4_step_at, rk4_step_shifted, RobotState, Torque};
+use flock::model::{rk4_step_at, RobotState, Torque};
 use flock::scenario::{Sampling, Scenario};
 
 mod continuous;
@@ -25,21 +25,6 @@ mod continuous;
 /// Flocks at least this large have their control laws (and their
 /// neighbourhoods) evaluated on all cores.
 pub const PARALLEL_FROM: usize = 512;
-
-/// Where the held-torque RK4 step of [`World::integrate`] takes the sines
-/// and cosines of its stages' headings from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Trig {
-    /// **[default]** sin/cos of every stage's heading (the first shared
-    /// with the control law): the trajectory of every previous build, and
-    /// of the agent processes, to the bit.
-    #[default]
-    Exact,
-    /// The later three stages by angle addition from the first
-    /// ([`flock::model::rk4_step_shifted`]): cheaper, not the same bits
-    /// (a few units in the last place per stage), so off unless asked for.
-    AngleAddition,
-}
 
 /// What a neighbour is (the agent cannot tell; the world and the metrics can).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -172,8 +157,6 @@ pub struct World {
     pub initial_edges: Vec<(usize, usize)>,
     /// What each controller's law demanded at t_k (reset by [`World::sense`]).
     pub demand: Vec<Demand>,
-    /// The trigonometry of the held-torque RK4 step ([`Trig::Exact`]).
-    pub trig: Trig,
     nb: Neighbourhoods,
     points: Vec<[f64; 2]>,
     /// (θ, sin θ, cos θ) of every robot when it was last sensed: the control
@@ -195,7 +178,6 @@ impl World {
             leader,
             initial_edges: Vec::new(),
             demand: vec![Demand::default(); n],
-            trig: Trig::default(),
             nb: Neighbourhoods::default(),
             points: robots.iter().map(|r| r.p()).collect(),
             headings: Vec::new(),
@@ -426,8 +408,6 @@ impl World {
                 let one = |(i, (s, &tau)): (usize, (&RobotState, &Torque))| {
                     if !self.active[i] {
                         *s
-                    } else if self.trig == Trig::AngleAddition {
-                        rk4_step_shifted(s, tau, h, &sc.params, self.heading(i))
                     } else {
                         rk4_step_at(s, tau, h, &sc.params, self.heading(i))
                     }

@@ -162,52 +162,6 @@ pub fn rk4_step_at(
     })
 }
 
-/// [`rk4_step_at`] with the sines and cosines of the headings of the three
-/// later stages taken from the first by angle addition ([`sin_cos_shifted`])
-/// instead of three more sin/cos: not the same bits (within a few units of
-/// the last place of each), so not the default (`World::trig`).
-pub fn rk4_step_shifted(
-    s: &RobotState,
-    tau: Torque,
-    h: f64,
-    p: &RobotParams,
-    heading: (f64, f64),
-) -> RobotState {
-    let k1 = derivative_at(s, tau, p, heading);
-    let stage = |k: &RobotState, a: f64| {
-        let y = rk4_stage(s, k, a);
-        let sc = sin_cos_shifted(heading, y.theta, a * k.theta);
-        derivative_at(&y, tau, p, sc)
-    };
-    let k2 = stage(&k1, 0.5 * h);
-    let k3 = stage(&k2, 0.5 * h);
-    let k4 = stage(&k3, h);
-    rk4_combine(s, [&k1, &k2, &k3, &k4], h)
-}
-
-/// (sin(θ + δ), cos(θ + δ)) from `(sin θ, cos θ)` by angle addition, with
-/// sin δ and cos δ from their Taylor series (to δ¹¹ and δ¹²: the first term
-/// left out is below 3·10⁻¹⁸ for |δ| ≤ 1/4); `shifted` = θ + δ as the caller
-/// computed it, whose own sin/cos are taken when |δ| > 1/4.
-pub fn sin_cos_shifted((s, c): (f64, f64), shifted: f64, delta: f64) -> (f64, f64) {
-    if delta.is_nan() || delta.abs() > 0.25 {
-        return shifted.sin_cos();
-    }
-    let d2 = delta * delta;
-    // Horner in δ²: sin δ = δ (1 − δ²/3! (1 − δ²/(4·5) (1 − …)))
-    let sd = delta
-        * (1.0
-            - d2 / 6.0
-                * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0 * (1.0 - d2 / 72.0 * (1.0 - d2 / 110.0)))));
-    let cd = 1.0
-        - d2 / 2.0
-            * (1.0
-                - d2 / 12.0
-                    * (1.0
-                        - d2 / 30.0 * (1.0 - d2 / 56.0 * (1.0 - d2 / 90.0 * (1.0 - d2 / 132.0)))));
-    (s * cd + c * sd, c * cd - s * sd)
-}
-
 /// One classic RK4 step of a state with an arbitrary right-hand side (used for
 /// continuous-time control, where the torque is re-evaluated in every stage).
 /// `f` is called for the stages in order, the first at `s` itself.
@@ -299,43 +253,6 @@ mod tests {
         // motion is non-trivial, yet the energy must stay put
         assert!(max_rel < 1e-6, "relative energy drift {max_rel}");
         assert!((s.v - 1.5).abs() > 1e-3 || (s.omega - 2.5).abs() > 1e-3);
-    }
-
-    #[test]
-    fn angle_addition_is_within_a_few_ulps_of_sin_cos() {
-        let mut rng = crate::random::SplitMix64::new(3);
-        for _ in 0..100_000 {
-            let theta = rng.symmetric(50.0);
-            let wide = rng.next_f64() < 0.1;
-            let delta = rng.symmetric(if wide { 2.0 } else { 0.25 });
-            let shifted = theta + delta;
-            let (s, c) = sin_cos_shifted(theta.sin_cos(), shifted, delta);
-            let (s0, c0) = shifted.sin_cos();
-            // θ + δ is itself rounded: allow for that and a few ulps
-            let tol = 4.0 * f64::EPSILON * (1.0 + theta.abs());
-            assert!(
-                (s - s0).abs() <= tol && (c - c0).abs() <= tol,
-                "{theta} {delta}"
-            );
-        }
-        let p = RobotParams::default();
-        let s = RobotState {
-            theta: 0.7,
-            v: 1.2,
-            omega: 2.5,
-            ..Default::default()
-        };
-        let tau = [0.3, -0.2];
-        let exact = rk4_step(&s, tau, 0.01, &p);
-        let fast = rk4_step_shifted(&s, tau, 0.01, &p, s.theta.sin_cos());
-        let (e, f) = (exact.to_array(), fast.to_array());
-        for i in 0..7 {
-            assert!(
-                (e[i] - f[i]).abs() <= 1e-14 * (1.0 + e[i].abs()),
-                "{exact:?} {fast:?}"
-            );
-        }
-        assert_eq!(rk4_step_at(&s, tau, 0.01, &p, s.theta.sin_cos()), exact);
     }
 
     #[test]

@@ -3,17 +3,15 @@
 
 use crate::common::{lattice, machine, median, tmp};
 use anyhow::{bail, Result};
-use world::engine::{Trig, World};
 use world::output::{LogOptions, RunOutput, TrajectoryFormat};
-use world::{run, InProcess};
+use world::{engine::World, run, InProcess};
 
 /// Steps per second of one in-process run (metrics on, trajectory logged
-/// in bincode every `log_every` steps), the RK4 stages' trigonometry `trig`.
-pub fn engine_rate(n: u32, steps: u64, log_every: u64, trig: Trig) -> Result<f64> {
+/// in bincode every `log_every` steps).
+pub fn engine_rate(n: u32, steps: u64, log_every: u64) -> Result<f64> {
     let sc = lattice(n, steps as f64 * 0.01)?;
     let dir = tmp(&format!("engine-{n}"))?;
-    let mut w = World::new(sc);
-    w.trig = trig;
+    let w = World::new(sc);
     let mut out = RunOutput::create(
         &dir,
         &w,
@@ -33,8 +31,8 @@ pub fn engine_rate(n: u32, steps: u64, log_every: u64, trig: Trig) -> Result<f64
 }
 
 /// Prints the table: one row per N, the median of `reps` runs.
-pub fn engine(ns: &[u32], steps: u64, reps: usize, log_every: u64, trig: Trig) -> Result<()> {
-    println!("in-process engine, {steps} steps, metrics on, trajectory logged (bincode) every {log_every} step(s), RK4 trigonometry {trig:?}, median of {reps}; {}", machine());
+pub fn engine(ns: &[u32], steps: u64, reps: usize, log_every: u64) -> Result<()> {
+    println!("in-process engine, {steps} steps, metrics on, trajectory logged (bincode) every {log_every} step(s), median of {reps}; {}", machine());
     println!(
         "{:>7} {:>12} {:>18} {:>10}",
         "N", "steps/s", "µs per robot-step", "× real time"
@@ -42,7 +40,7 @@ pub fn engine(ns: &[u32], steps: u64, reps: usize, log_every: u64, trig: Trig) -
     for &n in ns {
         let r = median(
             (0..reps)
-                .map(|_| engine_rate(n, steps, log_every, trig))
+                .map(|_| engine_rate(n, steps, log_every))
                 .collect::<Result<Vec<_>>>()?,
         );
         println!(

@@ -30,7 +30,7 @@ pub fn lockstep(ns: &[u32], steps: u64, reps: usize, window: Window) -> Result<(
         }
         let ip = median(
             (0..reps)
-                .map(|_| engine_rate(n, steps, 1, world::engine::Trig::Exact))
+                .map(|_| engine_rate(n, steps, 1))
                 .collect::<Result<Vec<_>>>()?,
         );
         let rate = median(rates);

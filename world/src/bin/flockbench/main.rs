@@ -1,7 +1,7 @@
 //! `flockbench`: the benchmarks of BENCHMARKS.md, printing their figures.
 //!
 //! ```text
-//! flockbench engine   [--n 10,100,1000,10000] [--steps 200] [--reps 3] [--log-every 1] [--angle-addition]
+//! flockbench engine   [--n 10,100,1000,10000] [--steps 200] [--reps 3]
 //! flockbench lockstep [--n 10,50,100,200] [--steps 1000] [--reps 3] [--window all]
 //! flockbench realtime [--n 10,50,100,200] [--seconds 10] [--window all,4]
 //! flockbench floor    [--seconds 10] [--json FILE]
@@ -50,10 +50,6 @@ enum Cmd {
         /// Log the trajectory every k-th step (1 = every step).
         #[arg(long, default_value_t = 1)]
         log_every: u64,
-        /// The later RK4 stages' sin/cos by angle addition from the first
-        /// (faster, not the same bits; off by default).
-        #[arg(long)]
-        angle_addition: bool,
     },
     /// Lockstep multi-process: steps/s, the world's share, ratio to in-process.
     Lockstep {
@@ -107,15 +103,7 @@ fn main() -> Result<()> {
             steps,
             reps,
             log_every,
-            angle_addition,
-        } => {
-            let trig = if angle_addition {
-                world::engine::Trig::AngleAddition
-            } else {
-                world::engine::Trig::Exact
-            };
-            engine::engine(&n, steps, reps, log_every, trig)
-        }
+        } => engine::engine(&n, steps, reps, log_every),
         Cmd::Lockstep {
             n,
             steps,

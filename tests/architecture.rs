@@ -19,12 +19,18 @@ const MAX_FN_LINES: usize = 80;
 const MATH_FORBIDDEN: &[&str] = &["iceoryx2", "libc", "std::fs", "Instant", "SystemTime"];
 
 /// Product trees whose size rules are checked.
-const PRODUCT_TREES: &[&str] = &["world/src", "agent/src", "leader/src"];
+const PRODUCT_TREES: &[&str] = &[
+    "world/src",
+    "agent/src",
+    "leader/src",
+    "shared/math/src",
+    "shared/transport/src",
+];
 
 /// Paths (relative to the workspace) excluded from the size rules because
 /// another piece of issue 12 is splitting them right now; delete an entry
 /// when that work lands.
-const PENDING_SPLIT: &[&str] = &["world/src/plot", "world/src/bin/flockbench"];
+const PENDING_SPLIT: &[&str] = &[];
 
 /// Violations known today and still to split (issue 12), as
 /// `path` (a file over the limit) or `path fn name` (a function): the
@@ -42,8 +48,6 @@ const KNOWN_OVER: &[&str] = &[
     "world/src/output.rs fn step",
     "world/src/run.rs fn describe",
     "world/src/run_cmd.rs fn run_cmd",
-    "world/src/sweep.rs",
-    "world/src/sweep.rs fn new",
 ];
 
 fn root() -> PathBuf {

@@ -2,7 +2,7 @@
 //! (`crate::serve`): say hello, wait for a wake-up, take the newest
 //! request, answer. Methods, so that no caller touches an iceoryx2 port.
 
-use super::{wait_events, AgentPorts, LeaderPorts};
+use super::{drain, publish_and_notify, wait_events, AgentPorts, LeaderPorts};
 use crate::msg::{
     monotonic_ns, LeaderMsg, LeaderRequest, NeighbourhoodHeader, TorqueMsg, HELLO_STEP, LEADER_ID,
 };
@@ -61,13 +61,12 @@ impl AgentPorts {
 
     /// Publishes a torque and tells the world.
     pub fn send_torque(&self, msg: TorqueMsg) -> Result<(), IpcError> {
-        self.torque_pub
-            .send_copy(msg)
-            .map_err(iox("sending a torque"))?;
-        self.ready_notifier
-            .notify()
-            .map_err(iox("notifying the world"))?;
-        Ok(())
+        publish_and_notify(
+            &self.torque_pub,
+            &self.ready_notifier,
+            msg,
+            ["sending a torque", "notifying the world"],
+        )
     }
 }
 
@@ -96,24 +95,19 @@ impl LeaderPorts {
     /// The newest request waiting (older ones are dropped).
     pub fn newest_request(&self) -> Result<Option<LeaderRequest>, IpcError> {
         let mut newest = None;
-        while let Some(s) = self
-            .request_sub
-            .receive()
-            .map_err(iox("receiving a request"))?
-        {
-            newest = Some(*s.payload());
-        }
+        drain(&self.request_sub, "receiving a request", |r| {
+            newest = Some(r)
+        })?;
         Ok(newest)
     }
 
     /// Publishes the leader's state and tells the world.
     pub fn send_state(&self, msg: LeaderMsg) -> Result<(), IpcError> {
-        self.state_pub
-            .send_copy(msg)
-            .map_err(iox("sending the leader's state"))?;
-        self.ready_notifier
-            .notify()
-            .map_err(iox("notifying the world"))?;
-        Ok(())
+        publish_and_notify(
+            &self.state_pub,
+            &self.ready_notifier,
+            msg,
+            ["sending the leader's state", "notifying the world"],
+        )
     }
 }

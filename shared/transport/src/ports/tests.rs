@@ -1,6 +1,11 @@
 //! Unit tests of the ports: iceoryx2 errors told apart by their variants.
 
-use super::*;
+use super::open::{classify_event, classify_pubsub, Retry};
+use super::services::CreateError;
+use iceoryx2::service::builder::event::{EventCreateError, EventOpenError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeCreateError, PublishSubscribeOpenError,
+};
 
 #[test]
 fn create_errors_are_told_apart_by_variant() {

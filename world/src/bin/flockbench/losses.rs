@@ -118,6 +118,66 @@ fn agent(agent: &Path, run: &RunName, id: u32) -> Result<Child> {
     .context("starting an agent")
 }
 
+/// The world process of the run, in realtime mode.
+fn start_world(scen: &Path, run: &RunName, out: &Path) -> Result<Child> {
+    quiet(Command::new(bin("world")?).arg("run").arg(scen).args([
+        "--mode",
+        "realtime",
+        "--run",
+        run.as_str(),
+        "--quiet",
+        "--force",
+    ]))
+    .arg("--out")
+    .arg(out)
+    .spawn()
+    .context("starting the world")
+}
+
+/// Waits until the run has started: its first rows are out.
+fn wait_started(world: &mut Child, out: &Path) -> Result<()> {
+    let started = Instant::now();
+    while std::fs::metadata(out.join("metrics.csv")).map_or(0, |m| m.len()) < 200 {
+        if world.try_wait()?.is_some() || started.elapsed() > Duration::from_secs(120) {
+            bail!("the world did not start its run");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    Ok(())
+}
+
+/// Kills and restarts agents on the schedule of `a` while the world runs;
+/// returns the number of kills made.
+fn kill_on_schedule(
+    a: &LossArgs,
+    ids: &[u32],
+    world: &mut Child,
+    agents: &mut BTreeMap<u32, Child>,
+    agent_bin: &Path,
+    run: &RunName,
+) -> Result<usize> {
+    let t0 = Instant::now();
+    let at = |s: f64| t0 + Duration::from_secs_f64(s);
+    let mut kills = 0;
+    for i in 0..a.kills {
+        // a fixed stride through the ids: every robot is hit in turn
+        let id = ids[(i * 3) % ids.len()];
+        let kill_at = at(a.first_at + i as f64 * a.every);
+        sleep_until(kill_at);
+        if world.try_wait()?.is_some() {
+            break;
+        }
+        if let Some(mut c) = agents.remove(&id) {
+            let _ = c.kill();
+            let _ = c.wait();
+            kills += 1;
+        }
+        sleep_until(kill_at + Duration::from_secs_f64(a.restart_after));
+        agents.insert(id, agent(agent_bin, run, id)?);
+    }
+    Ok(kills)
+}
+
 /// Runs the flock, kills and restarts agents on schedule; returns the
 /// number of kills made.
 fn run_with_kills(
@@ -128,20 +188,7 @@ fn run_with_kills(
     out: &Path,
 ) -> Result<usize> {
     let agent_bin = bin("agent")?;
-    let mut world = Agents(vec![quiet(
-        Command::new(bin("world")?).arg("run").arg(scen).args([
-            "--mode",
-            "realtime",
-            "--run",
-            run.as_str(),
-            "--quiet",
-            "--force",
-        ]),
-    )
-    .arg("--out")
-    .arg(out)
-    .spawn()
-    .context("starting the world")?]);
+    let mut world = Agents(vec![start_world(scen, run, out)?]);
     let mut others = Agents(Vec::new());
     if sc.leader.is_some() {
         others.0.push(
@@ -156,33 +203,8 @@ fn run_with_kills(
     for &id in &sc.ids {
         agents.insert(id, agent(&agent_bin, run, id)?);
     }
-    // the run has started once its first rows are out
-    let started = Instant::now();
-    while std::fs::metadata(out.join("metrics.csv")).map_or(0, |m| m.len()) < 200 {
-        if world.0[0].try_wait()?.is_some() || started.elapsed() > Duration::from_secs(120) {
-            bail!("the world did not start its run");
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let t0 = Instant::now();
-    let at = |s: f64| t0 + Duration::from_secs_f64(s);
-    let mut kills = 0;
-    for i in 0..a.kills {
-        // a fixed stride through the ids: every robot is hit in turn
-        let id = sc.ids[(i * 3) % sc.ids.len()];
-        let kill_at = at(a.first_at + i as f64 * a.every);
-        sleep_until(kill_at);
-        if world.0[0].try_wait()?.is_some() {
-            break;
-        }
-        if let Some(mut c) = agents.remove(&id) {
-            let _ = c.kill();
-            let _ = c.wait();
-            kills += 1;
-        }
-        sleep_until(kill_at + Duration::from_secs_f64(a.restart_after));
-        agents.insert(id, agent(&agent_bin, run, id)?);
-    }
+    wait_started(&mut world.0[0], out)?;
+    let kills = kill_on_schedule(a, &sc.ids, &mut world.0[0], &mut agents, &agent_bin, run)?;
     let end = Instant::now() + Duration::from_secs(120);
     while world.0[0].try_wait()?.is_none() {
         if Instant::now() > end {

@@ -37,17 +37,9 @@ const PENDING_SPLIT: &[&str] = &[];
 /// test fails on any violation not listed here, and on an entry that no
 /// longer is one, so the list can only shrink.
 const KNOWN_OVER: &[&str] = &[
-    "world/src/main.rs fn real_main",
     "world/src/multiprocess/mod.rs",
     "world/src/multiprocess/mod.rs fn start",
     "world/src/multiprocess/mod.rs fn torques_of_step",
-    "world/src/observe.rs fn observe",
-    "world/src/output/compact.rs fn export",
-    "world/src/output/export.rs fn export_csv",
-    "world/src/output/folder.rs fn acquire",
-    "world/src/output.rs fn step",
-    "world/src/run.rs fn describe",
-    "world/src/run_cmd.rs fn run_cmd",
 ];
 
 fn root() -> PathBuf {

@@ -5,7 +5,7 @@ use flock::angle::wrap;
 use flock::body::Body;
 use flock::metrics::{
     adjacency_rank_connectivity, cohesive_radius, components, flock_consensus, leader_consensus,
-    relative_connectivity, ConnectivityMeasure, SettleTime,
+    relative_connectivity, ConnectivityMeasure, ConsensusErrors, SettleTime,
 };
 use flock::sigma::sigma_norm;
 
@@ -77,30 +77,11 @@ impl Observer {
 
     /// The metrics of the step just sensed; folds them into the summary.
     pub fn observe(&mut self, w: &World) -> StepMetrics {
-        let sc = &w.scenario;
         let n = w.n();
-        let r_b = sc.params.body_radius();
         // the flock: robots in the world and not seen as obstacles
         let member: Vec<bool> = (0..n).map(|i| w.member(i)).collect();
         let act: Vec<usize> = (0..n).filter(|&i| member[i]).collect();
-        // (a robot lost at this step is no member, though its links of
-        // t_k are still there: they go at the next sensing)
-        let flock_edges = || w.links.edges().filter(|&(i, j)| member[i] && member[j]);
-        let comps = components(n, &member, flock_edges());
-        let connectivity = match sc.reading.connectivity {
-            ConnectivityMeasure::Laplacian => relative_connectivity(act.len(), comps),
-            ConnectivityMeasure::Adjacency => {
-                let idx: std::collections::HashMap<usize, usize> =
-                    act.iter().enumerate().map(|(a, &i)| (i, a)).collect();
-                let e: Vec<(usize, usize, f64)> = flock_edges()
-                    .map(|(i, j)| {
-                        let pij = [w.robots[i].x - w.robots[j].x, w.robots[i].y - w.robots[j].y];
-                        (idx[&i], idx[&j], sigma_norm(pij, sc.epsilon))
-                    })
-                    .collect();
-                adjacency_rank_connectivity(act.len(), &e)
-            }
-        };
+        let (connectivity, comps) = connectivity(w, &member, &act);
         let g0_kept = w
             .initial_edges
             .iter()
@@ -109,38 +90,9 @@ impl Observer {
         let radius = cohesive_radius(bodies.iter().map(|b| b.p));
         let fc = flock_consensus(bodies.iter());
         let lc = w.leader.map(|l| leader_consensus(bodies.iter(), &l));
-
-        // minimum distance: the pairs within R_s came from `pair`; when there
-        // were none, search exhaustively while that is cheap
-        let mut min_distance = self.pair_min;
-        if !min_distance.is_finite() && act.len() >= 2 && act.len() <= 2000 {
-            for (a, &i) in act.iter().enumerate() {
-                for &j in &act[a + 1..] {
-                    min_distance =
-                        min_distance.min(flock::grid::dist(w.robots[i].p(), w.robots[j].p()));
-                }
-            }
-        }
-        // obstacles
-        let mut min_clear = f64::INFINITY;
-        let mut now: Vec<(u32, u32)> = std::mem::take(&mut self.pair_collisions);
-        for &i in &act {
-            for (k, o) in sc.obstacles.iter().enumerate() {
-                let c = o.clearance(w.robots[i].p());
-                min_clear = min_clear.min(c);
-                if c < r_b {
-                    // obstacle k as node n + k
-                    now.push((i as u32, (n + k) as u32));
-                }
-            }
-        }
-        now.sort_unstable();
-        let onsets = now
-            .iter()
-            .filter(|p| self.colliding.binary_search(p).is_err())
-            .count() as u64;
-        let collisions = now.len();
-        self.colliding = now;
+        let min_distance = self.min_distance(w, &act);
+        let (min_clear, onsets) = self.contacts(w, &act);
+        let collisions = self.colliding.len();
 
         let lyapunov = lyapunov(w);
         let m = StepMetrics {
@@ -162,13 +114,69 @@ impl Observer {
             lyapunov,
         };
         self.pair_min = f64::INFINITY;
+        self.fold(w, &m, onsets, fc, lc);
+        m
+    }
 
+    /// The minimum distance between robots of the flock: the pairs within
+    /// R_s came from [`Observer::pair`]; when there were none, search
+    /// exhaustively while that is cheap.
+    fn min_distance(&self, w: &World, act: &[usize]) -> f64 {
+        let mut min_distance = self.pair_min;
+        if !min_distance.is_finite() && act.len() >= 2 && act.len() <= 2000 {
+            for (a, &i) in act.iter().enumerate() {
+                for &j in &act[a + 1..] {
+                    min_distance =
+                        min_distance.min(flock::grid::dist(w.robots[i].p(), w.robots[j].p()));
+                }
+            }
+        }
+        min_distance
+    }
+
+    /// The contacts of this step (robot pairs from [`Observer::pair`], robots
+    /// on obstacles) become the colliding set; returns the minimum obstacle
+    /// clearance and the number of contacts that began at this step.
+    fn contacts(&mut self, w: &World, act: &[usize]) -> (f64, u64) {
+        let sc = &w.scenario;
+        let (n, r_b) = (w.n(), sc.params.body_radius());
+        let mut min_clear = f64::INFINITY;
+        let mut now: Vec<(u32, u32)> = std::mem::take(&mut self.pair_collisions);
+        for &i in act {
+            for (k, o) in sc.obstacles.iter().enumerate() {
+                let c = o.clearance(w.robots[i].p());
+                min_clear = min_clear.min(c);
+                if c < r_b {
+                    // obstacle k as node n + k
+                    now.push((i as u32, (n + k) as u32));
+                }
+            }
+        }
+        now.sort_unstable();
+        let onsets = now
+            .iter()
+            .filter(|p| self.colliding.binary_search(p).is_err())
+            .count() as u64;
+        self.colliding = now;
+        (min_clear, onsets)
+    }
+
+    /// Folds a step's metrics into the summary (`onsets`: contacts that
+    /// began at this step).
+    fn fold(
+        &mut self,
+        w: &World,
+        m: &StepMetrics,
+        onsets: u64,
+        fc: ConsensusErrors,
+        lc: Option<ConsensusErrors>,
+    ) {
         let s = &mut self.summary;
         s.steps_logged += 1;
         s.t_end = m.t.0;
-        s.min_connectivity = s.min_connectivity.min(connectivity);
+        s.min_connectivity = s.min_connectivity.min(m.connectivity);
         s.g0_edges = w.initial_edges.len();
-        s.g0_kept &= g0_kept;
+        s.g0_kept &= m.g0_kept;
         if let Some(d) = m.min_distance {
             s.min_pair_distance = Some(s.min_pair_distance.map_or(d, |x: f64| x.min(d)));
         }
@@ -179,10 +187,10 @@ impl Observer {
             }
         }
         s.collisions += onsets;
-        if collisions > 0 {
+        if m.collisions > 0 {
             s.collision_steps += 1;
         }
-        s.max_cohesive_radius = s.max_cohesive_radius.max(radius);
+        s.max_cohesive_radius = s.max_cohesive_radius.max(m.cohesive_radius);
         s.final_consensus = Some(fc);
         s.final_leader_consensus = lc;
         self.flock_settle
@@ -193,7 +201,6 @@ impl Observer {
                 .observe(m.t.0, e.all_below(CONSENSUS_TOL));
             s.leader_consensus_time = self.leader_settle.time();
         }
-        m
     }
 
     /// Folds the step's demands and applied torques into the report
@@ -229,6 +236,30 @@ impl Observer {
         self.summary.non_finite |= d.bound.is_none();
         self.summary.diverged = Some(d);
     }
+}
+
+/// C(t) of the flock (SPEC §7, by the scenario's measure) and its number
+/// of components. A robot lost at this step is no member, though its links
+/// of t_k are still there: they go at the next sensing.
+fn connectivity(w: &World, member: &[bool], act: &[usize]) -> (f64, usize) {
+    let sc = &w.scenario;
+    let flock_edges = || w.links.edges().filter(|&(i, j)| member[i] && member[j]);
+    let comps = components(w.n(), member, flock_edges());
+    let connectivity = match sc.reading.connectivity {
+        ConnectivityMeasure::Laplacian => relative_connectivity(act.len(), comps),
+        ConnectivityMeasure::Adjacency => {
+            let idx: std::collections::HashMap<usize, usize> =
+                act.iter().enumerate().map(|(a, &i)| (i, a)).collect();
+            let e: Vec<(usize, usize, f64)> = flock_edges()
+                .map(|(i, j)| {
+                    let pij = [w.robots[i].x - w.robots[j].x, w.robots[i].y - w.robots[j].y];
+                    (idx[&i], idx[&j], sigma_norm(pij, sc.epsilon))
+                })
+                .collect();
+            adjacency_rank_connectivity(act.len(), &e)
+        }
+    };
+    (connectivity, comps)
 }
 
 /// V(t) = Σ_links φ + Σ_i Σ_{leader, β-agents} φ + ½ Σ_i |ṽ_p,i|² +

@@ -197,6 +197,48 @@ pub struct RunOutput {
     reserve: folder::Reserve,
 }
 
+/// Robot i's logged state: its id, then x, y, θ, v, ω, τ_R, τ_L.
+fn robot_row(w: &World, torques: &[Torque], i: usize) -> (u32, [f64; 7]) {
+    let s = &w.robots[i];
+    let t = torques[i];
+    (
+        w.scenario.ids[i],
+        [s.x, s.y, s.theta, s.v, s.omega, t[0], t[1]],
+    )
+}
+
+/// Every active robot's state at t_k (`t` as written) into the trajectory
+/// file of the CSV, bincode or compact log (MCAP logs its own way).
+fn log_robots(traj: &mut Trajectory, t: &str, w: &World, torques: &[Torque]) -> Result<()> {
+    let active = || (0..w.n()).filter(|&i| w.active[i]);
+    match traj {
+        Trajectory::Csv(c) => {
+            for i in active() {
+                let s = &w.robots[i];
+                c.serialize(TrajectoryRow {
+                    t,
+                    id: w.scenario.ids[i],
+                    x: s.x,
+                    y: s.y,
+                    theta: s.theta,
+                    v: s.v,
+                    omega: s.omega,
+                    tau_r: torques[i][0],
+                    tau_l: torques[i][1],
+                })?;
+            }
+        }
+        Trajectory::Bin(f) => {
+            let rows = active().map(|i| robot_row(w, torques, i)).collect();
+            let rec = BinStep { k: w.k, rows };
+            bincode::serde::encode_into_std_write(&rec, f, bincode::config::standard())?;
+        }
+        Trajectory::Mcap(_) => {}
+        Trajectory::Compact(c) => c.step(w.k, active().map(|i| robot_row(w, torques, i))),
+    }
+    Ok(())
+}
+
 impl RunOutput {
     pub fn create(dir: &Path, world: &World, opts: LogOptions) -> Result<Self> {
         let sc = &world.scenario;
@@ -317,65 +359,7 @@ impl RunOutput {
         if let Trajectory::Mcap(Some(x)) = &mut self.traj {
             x.step(w, torques, m, w.k.is_multiple_of(self.opts.every))?;
         } else if w.k.is_multiple_of(self.opts.every) {
-            match &mut self.traj {
-                Trajectory::Csv(c) => {
-                    // i indexes the robots, their activity, ids and torques
-                    #[allow(clippy::needless_range_loop)]
-                    for i in 0..w.n() {
-                        if !w.active[i] {
-                            continue;
-                        }
-                        let s = &w.robots[i];
-                        c.serialize(TrajectoryRow {
-                            t,
-                            id: w.scenario.ids[i],
-                            x: s.x,
-                            y: s.y,
-                            theta: s.theta,
-                            v: s.v,
-                            omega: s.omega,
-                            tau_r: torques[i][0],
-                            tau_l: torques[i][1],
-                        })?;
-                    }
-                }
-                Trajectory::Bin(f) => {
-                    let rows = (0..w.n())
-                        .filter(|&i| w.active[i])
-                        .map(|i| {
-                            let s = &w.robots[i];
-                            (
-                                w.scenario.ids[i],
-                                [
-                                    s.x,
-                                    s.y,
-                                    s.theta,
-                                    s.v,
-                                    s.omega,
-                                    torques[i][0],
-                                    torques[i][1],
-                                ],
-                            )
-                        })
-                        .collect();
-                    let rec = BinStep { k: w.k, rows };
-                    bincode::serde::encode_into_std_write(&rec, f, bincode::config::standard())?;
-                }
-                Trajectory::Mcap(_) => {}
-                Trajectory::Compact(c) => {
-                    c.step(
-                        w.k,
-                        (0..w.n()).filter(|&i| w.active[i]).map(|i| {
-                            let s = &w.robots[i];
-                            let t = torques[i];
-                            (
-                                w.scenario.ids[i],
-                                [s.x, s.y, s.theta, s.v, s.omega, t[0], t[1]],
-                            )
-                        }),
-                    );
-                }
-            }
+            log_robots(&mut self.traj, t, w, torques)?;
         }
         if let (Some(c), Some(l)) = (&mut self.leader, w.leader) {
             c.serialize(LeaderRow {

@@ -164,12 +164,23 @@ fn stopped_by_write(
 
 /// A short human summary of a run.
 pub fn describe(s: &Summary) -> String {
-    let t = |x: Option<f64>| {
-        x.map_or("all below 0.01: not reached".to_string(), |v| {
-            format!("all below 0.01 from {v:.2} s")
-        })
-    };
     let mut o = String::new();
+    describe_outcome(&mut o, s);
+    describe_contacts(&mut o, s);
+    describe_consensus(&mut o, s);
+    describe_demand(&mut o, s);
+    describe_processes(&mut o, s);
+    if !s.events.is_empty() {
+        use std::fmt::Write;
+        let ev: Vec<String> = s.events.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        writeln!(o, "  events: {}", ev.join(", ")).ok();
+    }
+    describe_latency(&mut o, s);
+    o
+}
+
+/// The run's outcome and its connectivity.
+fn describe_outcome(o: &mut String, s: &Summary) {
     use std::fmt::Write;
     let status = if let Some(d) = &s.diverged {
         format!("DIVERGED: {d}")
@@ -192,6 +203,11 @@ pub fn describe(s: &Summary) -> String {
         s.g0_edges
     )
     .ok();
+}
+
+/// Collisions, the closest approaches, the cohesive radius.
+fn describe_contacts(o: &mut String, s: &Summary) {
+    use std::fmt::Write;
     // a clearance only when there is an obstacle; a distance only when
     // there are two robots
     let mut near = Vec::new();
@@ -213,6 +229,16 @@ pub fn describe(s: &Summary) -> String {
         s.max_cohesive_radius
     )
     .ok();
+}
+
+/// The final consensus errors and when they settled.
+fn describe_consensus(o: &mut String, s: &Summary) {
+    use std::fmt::Write;
+    let t = |x: Option<f64>| {
+        x.map_or("all below 0.01: not reached".to_string(), |v| {
+            format!("all below 0.01 from {v:.2} s")
+        })
+    };
     if let Some(c) = s.final_consensus {
         writeln!(
             o,
@@ -235,6 +261,11 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
+}
+
+/// What the law demanded, and the safeguard.
+fn describe_demand(o: &mut String, s: &Summary) {
+    use std::fmt::Write;
     let count = |n: u64, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
     let d = &s.demand;
     let peak = |p: Option<crate::report::Peak>, unit: &str| {
@@ -254,6 +285,11 @@ pub fn describe(s: &Summary) -> String {
         count(d.safeguard_robot_steps, "robot-step")
     )
     .ok();
+}
+
+/// A multi-process run's timing, and robots never controlled.
+fn describe_processes(o: &mut String, s: &Summary) {
+    use std::fmt::Write;
     if let Some(p) = &s.processes {
         writeln!(
             o,
@@ -284,10 +320,10 @@ pub fn describe(s: &Summary) -> String {
         )
         .ok();
     }
-    if !s.events.is_empty() {
-        let ev: Vec<String> = s.events.iter().map(|(k, n)| format!("{k} {n}")).collect();
-        writeln!(o, "  events: {}", ev.join(", ")).ok();
-    }
+}
+
+/// A multi-process run's control-loop latency table.
+fn describe_latency(o: &mut String, s: &Summary) {
     if let Some(p) = &s.processes {
         if !p.latency.is_empty() {
             let rep = crate::latency::LatencyReport {
@@ -301,5 +337,4 @@ pub fn describe(s: &Summary) -> String {
             o.push_str(&crate::latency::table(&rep));
         }
     }
-    o
 }

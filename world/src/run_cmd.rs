@@ -163,39 +163,9 @@ fn max_gb(s: &str) -> Result<f64, String> {
 
 pub fn run_cmd(a: RunArgs) -> Result<i32> {
     let scenario = flock_transport::load_scenario(&a.scenario)?;
-    if let Some(problem) = scenario.initial_graph_problem() {
-        if a.allow_disconnected {
-            eprintln!("warning: {}: {problem}", a.scenario.display());
-        } else {
-            eprintln!(
-                "error: {}: {problem}; pass --allow-disconnected to run it anyway",
-                a.scenario.display()
-            );
-            return Ok(exit::BAD_INPUT);
-        }
-    }
-    if let (Some(_), Err(e)) = (a.mode, world::pipeline::multi_process_allowed(&scenario)) {
-        eprintln!("error: {}: {e}", a.scenario.display());
-        return Ok(exit::BAD_INPUT);
-    }
-    let period_ms = scenario.step * 1000.0;
-    if a.mode == Some(Mode::Realtime) && a.margin_ms > 0.9 * period_ms {
-        eprintln!(
-            "error: --margin-ms {} leaves the agents no time: the period is {period_ms} ms and the margin may be at most 90 % of it ({} ms)",
-            a.margin_ms,
-            0.9 * period_ms
-        );
-        return Ok(exit::BAD_INPUT);
-    }
-    let run_name = match &a.run {
-        Some(r) => match RunName::new(r) {
-            Ok(n) => n,
-            Err(e) => {
-                eprintln!("error: --run: {e}");
-                return Ok(exit::BAD_INPUT);
-            }
-        },
-        None => RunName::from_scenario_name(&scenario.name),
+    let run_name = match admit(&a, &scenario) {
+        Ok(n) => n,
+        Err(code) => return Ok(code),
     };
     // every refusal before anything is touched: the size of the run, the
     // run name, the output folder (locked, then checked), the free space
@@ -205,20 +175,7 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
         .unwrap_or_else(|_| a.scenario.clone())
         .to_string_lossy()
         .into_owned();
-    let record = a.mode.map(|m| {
-        WorldRecord::with_path(
-            &run_name,
-            scenario.ids.clone(),
-            scenario.leader.is_some(),
-            if m == Mode::Realtime {
-                "realtime"
-            } else {
-                "lockstep"
-            },
-            &scenario.name,
-            &scenario_path,
-        )
-    });
+    let record = registry_record(&a, &scenario, &run_name, &scenario_path);
     if record.is_some() {
         if let Some(pid) = registry::live_world_pid(&run_name) {
             return Err(flock_transport::IpcError::Refused(format!(
@@ -246,6 +203,102 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
     };
     lock.stamp(Some(run_name.as_str()))
         .with_context(|| format!("cannot write {}", a.out.join(".lock").display()))?;
+    prepare_folder(&a)?;
+    signal::install();
+    let world = World::new(scenario);
+    let mut out = open_output(&a, &world, &lock)?;
+    let view = start_view(a.view, &world.scenario)?;
+    let Some((mut ctl, mode, live)) =
+        start_controllers(&a, &world, &mut out, &run_name, scenario_path)?
+    else {
+        return Ok(0);
+    };
+    let mut bar = LiveBar {
+        bar: world::progress::Bar::new(a.quiet),
+        live,
+        view,
+    };
+    let outcome = run::run(
+        world,
+        ctl.as_mut(),
+        &mut out,
+        mode,
+        &mut bar,
+        &signal::requested,
+    )?;
+    bar.bar.clear();
+    drop(ctl);
+    report(&a, &outcome);
+    Ok(match outcome.exit_code() {
+        // an interrupted multi-process run still ends cleanly (SIGINT/SIGTERM)
+        130 if a.mode.is_some() => 0,
+        c => c,
+    })
+}
+
+/// The refusals of the scenario and the options: the run's name, or the
+/// exit code (the reason printed).
+fn admit(a: &RunArgs, scenario: &flock::Scenario) -> Result<RunName, i32> {
+    if let Some(problem) = scenario.initial_graph_problem() {
+        if a.allow_disconnected {
+            eprintln!("warning: {}: {problem}", a.scenario.display());
+        } else {
+            eprintln!(
+                "error: {}: {problem}; pass --allow-disconnected to run it anyway",
+                a.scenario.display()
+            );
+            return Err(exit::BAD_INPUT);
+        }
+    }
+    if let (Some(_), Err(e)) = (a.mode, world::pipeline::multi_process_allowed(scenario)) {
+        eprintln!("error: {}: {e}", a.scenario.display());
+        return Err(exit::BAD_INPUT);
+    }
+    let period_ms = scenario.step * 1000.0;
+    if a.mode == Some(Mode::Realtime) && a.margin_ms > 0.9 * period_ms {
+        eprintln!(
+            "error: --margin-ms {} leaves the agents no time: the period is {period_ms} ms and the margin may be at most 90 % of it ({} ms)",
+            a.margin_ms,
+            0.9 * period_ms
+        );
+        return Err(exit::BAD_INPUT);
+    }
+    match &a.run {
+        Some(r) => RunName::new(r).map_err(|e| {
+            eprintln!("error: --run: {e}");
+            exit::BAD_INPUT
+        }),
+        None => Ok(RunName::from_scenario_name(&scenario.name)),
+    }
+}
+
+/// The run registry's entry of a multi-process run (none in-process).
+fn registry_record(
+    a: &RunArgs,
+    scenario: &flock::Scenario,
+    run_name: &RunName,
+    scenario_path: &str,
+) -> Option<WorldRecord> {
+    a.mode.map(|m| {
+        WorldRecord::with_path(
+            run_name,
+            scenario.ids.clone(),
+            scenario.leader.is_some(),
+            if m == Mode::Realtime {
+                "realtime"
+            } else {
+                "lockstep"
+            },
+            &scenario.name,
+            scenario_path,
+        )
+    })
+}
+
+/// The locked output folder made ready: an old run removed (--force), the
+/// scenario copied in; before a multi-process run, what dead worlds left
+/// in shared memory removed.
+fn prepare_folder(a: &RunArgs) -> Result<()> {
     if a.force {
         output::folder::remove_old_run(&a.out, Some(&a.scenario))?;
     }
@@ -266,96 +319,117 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
             );
         }
     }
-    signal::install();
-    let step = scenario.step;
-    let world = World::new(scenario);
+    Ok(())
+}
+
+/// The run's files, with their write guard (and the test hooks asked for).
+fn open_output(
+    a: &RunArgs,
+    world: &World,
+    lock: &output::folder::FolderLock,
+) -> Result<output::RunOutput> {
     let opts = LogOptions {
         format: a.log_format,
         every: a.log_every,
     };
-    let mut out = output::RunOutput::create(&a.out, &world, opts)?;
+    let mut out = output::RunOutput::create(&a.out, world, opts)?;
     if !a.test_no_guard {
         match output::guard::own_exe() {
-            Ok(exe) => out.start_guard(&exe, &lock),
+            Ok(exe) => out.start_guard(&exe, lock),
             Err(e) => eprintln!("warning: no write guard: cannot find the world binary: {e}"),
         }
     }
     if let Some(n) = a.test_kill_mid_write {
         out.kill_mid_write(n);
     }
-    let view = start_view(a.view, &world.scenario)?;
-    let mut live = None;
-    let (mut ctl, mode): (Box<dyn run::Controllers>, &str) = match a.mode {
-        None => (Box::new(run::InProcess), "in-process"),
-        Some(m) => {
-            let timing = match m {
-                Mode::Lockstep => Timing::Lockstep,
-                Mode::Realtime => Timing::Realtime {
-                    period: Duration::from_secs_f64(step),
-                    margin: Duration::from_secs_f64(a.margin_ms / 1000.0),
-                },
-            };
-            let mp = multiprocess::Options {
-                run: run_name.clone(),
-                timing,
-                startup_timeout: Duration::from_secs_f64(a.startup_timeout),
-                stall_check: Duration::from_millis(50),
-                lost: a.lost.unwrap_or(world.scenario.file.processes.lost),
-                brake_time: world.scenario.file.processes.brake_time,
-                latency_dir: Some(a.out.clone()),
-                answer_timeout: Duration::from_secs(1),
-                unresponsive_after: a
-                    .unresponsive_after
-                    .unwrap_or_else(|| multiprocess::Options::default_unresponsive_after(timing)),
-                window: a
-                    .window
-                    .unwrap_or_else(|| dispatch::default_window(m == Mode::Realtime, world.n())),
-                scenario_path: scenario_path.clone(),
-            };
-            out.open_events()?;
-            if !a.quiet {
-                eprintln!(
-                    "world: run `{run_name}` ({}), waiting for {} agents{}",
-                    timing.name(),
-                    world.n(),
-                    if world.scenario.leader.is_some() {
-                        " and the leader"
-                    } else {
-                        ""
-                    }
-                );
+    Ok(out)
+}
+
+/// Who computes the torques, the mode's name, and a multi-process run's
+/// live counters; `None` when Ctrl-C came while waiting for the agents.
+type Started = (
+    Box<dyn run::Controllers>,
+    &'static str,
+    Option<multiprocess::Live>,
+);
+
+fn start_controllers(
+    a: &RunArgs,
+    world: &World,
+    out: &mut output::RunOutput,
+    run_name: &RunName,
+    scenario_path: String,
+) -> Result<Option<Started>> {
+    let Some(m) = a.mode else {
+        return Ok(Some((Box::new(run::InProcess), "in-process", None)));
+    };
+    let mp = process_options(a, world, m, run_name, scenario_path);
+    let timing = mp.timing;
+    out.open_events()?;
+    if !a.quiet {
+        eprintln!(
+            "world: run `{run_name}` ({}), waiting for {} agents{}",
+            timing.name(),
+            world.n(),
+            if world.scenario.leader.is_some() {
+                " and the leader"
+            } else {
+                ""
             }
-            let ctl = match MultiProcess::start(&world, mp, &signal::requested) {
-                Ok(c) => c,
-                Err(_) if signal::requested() => {
-                    // Ctrl-C before the first step: a clean stop, as later on
-                    eprintln!(
-                        "world: stopped while waiting for the agents; nothing was simulated ({} holds the empty files)",
-                        a.out.display()
-                    );
-                    return Ok(0);
-                }
-                Err(e) => return Err(e),
-            };
-            live = Some(ctl.live());
-            (Box::new(ctl), timing.name())
+        );
+    }
+    let ctl = match MultiProcess::start(world, mp, &signal::requested) {
+        Ok(c) => c,
+        Err(_) if signal::requested() => {
+            // Ctrl-C before the first step: a clean stop, as later on
+            eprintln!(
+                "world: stopped while waiting for the agents; nothing was simulated ({} holds the empty files)",
+                a.out.display()
+            );
+            return Ok(None);
         }
+        Err(e) => return Err(e),
     };
-    let mut bar = LiveBar {
-        bar: world::progress::Bar::new(a.quiet),
-        live,
-        view,
+    let live = Some(ctl.live());
+    Ok(Some((Box::new(ctl), timing.name(), live)))
+}
+
+/// The multi-process side's options from the command line and the scenario.
+fn process_options(
+    a: &RunArgs,
+    world: &World,
+    m: Mode,
+    run_name: &RunName,
+    scenario_path: String,
+) -> multiprocess::Options {
+    let timing = match m {
+        Mode::Lockstep => Timing::Lockstep,
+        Mode::Realtime => Timing::Realtime {
+            period: Duration::from_secs_f64(world.scenario.step),
+            margin: Duration::from_secs_f64(a.margin_ms / 1000.0),
+        },
     };
-    let outcome = run::run(
-        world,
-        ctl.as_mut(),
-        &mut out,
-        mode,
-        &mut bar,
-        &signal::requested,
-    )?;
-    bar.bar.clear();
-    drop(ctl);
+    multiprocess::Options {
+        run: run_name.clone(),
+        timing,
+        startup_timeout: Duration::from_secs_f64(a.startup_timeout),
+        stall_check: Duration::from_millis(50),
+        lost: a.lost.unwrap_or(world.scenario.file.processes.lost),
+        brake_time: world.scenario.file.processes.brake_time,
+        latency_dir: Some(a.out.clone()),
+        answer_timeout: Duration::from_secs(1),
+        unresponsive_after: a
+            .unresponsive_after
+            .unwrap_or_else(|| multiprocess::Options::default_unresponsive_after(timing)),
+        window: a
+            .window
+            .unwrap_or_else(|| dispatch::default_window(m == Mode::Realtime, world.n())),
+        scenario_path,
+    }
+}
+
+/// After the run: its summary, its figures (--plot), what went wrong.
+fn report(a: &RunArgs, outcome: &run::Outcome) {
     if !a.quiet {
         print!("{}", run::describe(&outcome.summary));
         println!("  output: {}", a.out.display());
@@ -388,11 +462,6 @@ pub fn run_cmd(a: RunArgs) -> Result<i32> {
             a.out.display()
         );
     }
-    Ok(match outcome.exit_code() {
-        // an interrupted multi-process run still ends cleanly (SIGINT/SIGTERM)
-        130 if a.mode.is_some() => 0,
-        c => c,
-    })
 }
 
 /// `--view`: the live view's server, its address printed (even with

@@ -18,8 +18,8 @@
 //! columns (XOR with the step before gained 1 % more: not done). f32 keeps
 //! about 7 significant digits: 10 µm at 100 m, 1e-7 rad of θ.
 
-use super::block::{csv_out, BlockFile, WriteError};
-use super::export::{ExportError, Exported};
+use super::block::{csv_out, BlockFile, CsvOut, WriteError};
+use super::export::{open_log_file, ExportError, Exported};
 use std::io::{self, Read, Write};
 use std::path::Path;
 
@@ -121,20 +121,10 @@ impl CompactOut {
     }
 }
 
-/// Turns `trajectory.zst` into `trajectory.csv` (the f32 values, printed
-/// shortest), whole steps only.
-pub fn export(dir: &Path) -> Result<Exported, ExportError> {
+/// Opens `trajectory.zst` and reads its header (checked: magic, version).
+fn open_log(dir: &Path) -> Result<(impl Read, CompactHeader), ExportError> {
     let path = dir.join(COMPACT_FILE);
-    let f = std::fs::File::open(&path).map_err(|err| ExportError::NoLog {
-        path: path.clone(),
-        err,
-    })?;
-    if !f.metadata().is_ok_and(|m| m.is_file()) {
-        return Err(ExportError::NoLog {
-            path,
-            err: io::Error::new(io::ErrorKind::InvalidInput, "not a regular file"),
-        });
-    }
+    let f = open_log_file(&path)?;
     let mut r = zstd::stream::read::Decoder::new(f)
         .map_err(|e| ExportError::Other(format!("{}: {e}", path.display())))?;
     let h: CompactHeader =
@@ -149,6 +139,80 @@ pub fn export(dir: &Path) -> Result<Exported, ExportError> {
             version: h.version,
         });
     }
+    Ok((r, h))
+}
+
+/// Reads step record number `steps` (of step `want`, of at most `robots`
+/// robots) into `buf`: `(k, n)`, `None` at the clean end of the file, or
+/// why the file is damaged there.
+fn read_record(
+    r: &mut impl Read,
+    robots: usize,
+    steps: u64,
+    want: u64,
+    buf: &mut Vec<u8>,
+) -> Result<Option<(u64, usize)>, String> {
+    let torn = || format!("its last frame is torn (step record {steps})");
+    let mut head = [0u8; 12];
+    match read_full(r, &mut head) {
+        Ok(0) => return Ok(None),
+        Ok(12) => {}
+        Ok(_) | Err(_) => return Err(torn()),
+    }
+    let k = u64::from_le_bytes(head[..8].try_into().expect("8 bytes"));
+    let n = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes")) as usize;
+    if n > robots {
+        return Err(format!(
+            "step record {steps} has {n} robots, the run {robots}"
+        ));
+    }
+    buf.resize(n * 4 * (1 + COLUMNS), 0);
+    if !matches!(read_full(r, buf), Ok(m) if m == buf.len()) {
+        return Err(torn());
+    }
+    if k != want {
+        return Err(format!("record {steps} is of step {k}, not {want}"));
+    }
+    Ok(Some((k, n)))
+}
+
+/// The rows of step `k` (`n` robots, their planes in `buf`); `t` is scratch.
+fn write_step(
+    c: &mut CsvOut,
+    t: &mut String,
+    h: &CompactHeader,
+    k: u64,
+    n: usize,
+    buf: &[u8],
+) -> anyhow::Result<()> {
+    let word = |plane: usize, i: usize| {
+        let at = |b: usize| buf[(plane * 4 + b) * n + i];
+        [at(0), at(1), at(2), at(3)]
+    };
+    use std::fmt::Write as _;
+    t.clear();
+    write!(t, "{:.*}", h.t_decimals as usize, k as f64 * h.step).ok();
+    for i in 0..n {
+        let col = |j: usize| f32::from_le_bytes(word(1 + j, i));
+        c.serialize(CompactRow {
+            t: t.as_str(),
+            id: u32::from_le_bytes(word(0, i)),
+            x: col(0),
+            y: col(1),
+            theta: col(2),
+            v: col(3),
+            omega: col(4),
+            tau_r: col(5),
+            tau_l: col(6),
+        })?;
+    }
+    Ok(())
+}
+
+/// Turns `trajectory.zst` into `trajectory.csv` (the f32 values, printed
+/// shortest), whole steps only.
+pub fn export(dir: &Path) -> Result<Exported, ExportError> {
+    let (mut r, h) = open_log(dir)?;
     let every = h.every.max(1);
     let out = dir.join("trajectory.csv");
     let other = |e: anyhow::Error| ExportError::Other(format!("{e:#}"));
@@ -158,56 +222,16 @@ pub fn export(dir: &Path) -> Result<Exported, ExportError> {
     let mut damaged = None;
     let mut buf = Vec::new();
     loop {
-        let mut head = [0u8; 12];
-        match read_full(&mut r, &mut head) {
-            Ok(0) => break,
-            Ok(12) => {}
-            Ok(_) | Err(_) => {
-                damaged = Some(format!("its last frame is torn (step record {steps})"));
+        let want = steps.saturating_mul(every);
+        let (k, n) = match read_record(&mut r, h.ids.len(), steps, want, &mut buf) {
+            Ok(Some(record)) => record,
+            Ok(None) => break,
+            Err(why) => {
+                damaged = Some(why);
                 break;
             }
-        }
-        let k = u64::from_le_bytes(head[..8].try_into().expect("8 bytes"));
-        let n = u32::from_le_bytes(head[8..12].try_into().expect("4 bytes")) as usize;
-        if n > h.ids.len() {
-            damaged = Some(format!(
-                "step record {steps} has {n} robots, the run {}",
-                h.ids.len()
-            ));
-            break;
-        }
-        buf.resize(n * 4 * (1 + COLUMNS), 0);
-        if !matches!(read_full(&mut r, &mut buf), Ok(m) if m == buf.len()) {
-            damaged = Some(format!("its last frame is torn (step record {steps})"));
-            break;
-        }
-        let want = steps.saturating_mul(every);
-        if k != want {
-            damaged = Some(format!("record {steps} is of step {k}, not {want}"));
-            break;
-        }
-        let word = |plane: usize, i: usize| {
-            let at = |b: usize| buf[(plane * 4 + b) * n + i];
-            [at(0), at(1), at(2), at(3)]
         };
-        use std::fmt::Write as _;
-        t.clear();
-        write!(t, "{:.*}", h.t_decimals as usize, k as f64 * h.step).ok();
-        for i in 0..n {
-            let col = |j: usize| f32::from_le_bytes(word(1 + j, i));
-            c.serialize(CompactRow {
-                t: t.as_str(),
-                id: u32::from_le_bytes(word(0, i)),
-                x: col(0),
-                y: col(1),
-                theta: col(2),
-                v: col(3),
-                omega: col(4),
-                tau_r: col(5),
-                tau_l: col(6),
-            })
-            .map_err(|e| other(e.into()))?;
-        }
+        write_step(&mut c, &mut t, &h, k, n, &buf).map_err(other)?;
         steps += 1;
         c.commit(false).map_err(other)?;
     }

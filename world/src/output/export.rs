@@ -2,7 +2,7 @@
 //! log holds every step the run was to log.
 
 use super::{
-    block::{csv_out, WriteError},
+    block::{csv_out, CsvOut, WriteError},
     BinHeader, BinPlan, BinStep, TrajectoryRow, BIN_MAGIC, BIN_VERSION,
 };
 use std::fs::File;
@@ -69,24 +69,32 @@ impl Exported {
     }
 }
 
-/// Turns the run's binary log into `trajectory.csv`: `trajectory.zst`
-/// (f32 values) when there is one, else `trajectory.bin` (the same bytes a
-/// CSV run writes); whole steps only.
-pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
-    if dir.join(super::compact::COMPACT_FILE).exists() {
-        return super::compact::export(dir);
-    }
-    let bin = dir.join("trajectory.bin");
-    let f = File::open(&bin).map_err(|err| ExportError::NoLog {
-        path: bin.clone(),
+/// Opens a run's log file, which must be a regular file.
+pub(super) fn open_log_file(path: &Path) -> Result<File, ExportError> {
+    let f = File::open(path).map_err(|err| ExportError::NoLog {
+        path: path.to_path_buf(),
         err,
     })?;
     if !f.metadata().is_ok_and(|m| m.is_file()) {
         return Err(ExportError::NoLog {
-            path: bin,
+            path: path.to_path_buf(),
             err: io::Error::new(io::ErrorKind::InvalidInput, "not a regular file"),
         });
     }
+    Ok(f)
+}
+
+/// `trajectory.bin` opened past its header (checked) and its plan (none
+/// in version 1), with the file's length.
+struct BinLog {
+    r: Counting<io::BufReader<File>>,
+    len: u64,
+    h: BinHeader,
+    plan: Option<BinPlan>,
+}
+
+fn open_bin(bin: PathBuf) -> Result<BinLog, ExportError> {
+    let f = open_log_file(&bin)?;
     let len = f.metadata().map(|m| m.len()).unwrap_or(0);
     let mut r = Counting(io::BufReader::new(f), 0);
     let cfg = bincode::config::standard();
@@ -108,40 +116,48 @@ pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
             })
         }
     };
-    let every = plan.map_or(1, |p| p.every.max(1));
-    let out = dir.join("trajectory.csv");
-    let other = |e: anyhow::Error| ExportError::Other(format!("{e:#}"));
-    let mut c = csv_out(&out).map_err(other)?;
-    let mut t = String::new();
-    let mut steps = 0u64;
-    let mut damaged = None;
-    loop {
-        let start = r.1;
-        if start >= len {
-            break;
+    Ok(BinLog { r, len, h, plan })
+}
+
+impl BinLog {
+    /// Step record number `steps` (of step `want` when the log has a
+    /// plan): `None` at the end of the file, or why the file is damaged.
+    fn record(&mut self, steps: u64, want: u64) -> Result<Option<BinStep>, String> {
+        let start = self.r.1;
+        if start >= self.len {
+            return Ok(None);
         }
-        let rec: BinStep = match bincode::serde::decode_from_std_read(&mut r, cfg) {
-            Ok(r) => r,
-            Err(
-                bincode::error::DecodeError::UnexpectedEnd { .. }
-                | bincode::error::DecodeError::Io { .. },
-            ) => {
-                damaged = Some(format!("its last record is torn ({} bytes)", len - start));
-                break;
-            }
-            Err(e) => {
-                damaged = Some(format!("record {steps} is damaged ({e})"));
-                break;
-            }
-        };
-        let want = steps.saturating_mul(every);
-        if plan.is_some() && rec.k != want {
-            damaged = Some(format!("record {steps} is of step {}, not {want}", rec.k));
-            break;
+        let rec: BinStep =
+            match bincode::serde::decode_from_std_read(&mut self.r, bincode::config::standard()) {
+                Ok(r) => r,
+                Err(
+                    bincode::error::DecodeError::UnexpectedEnd { .. }
+                    | bincode::error::DecodeError::Io { .. },
+                ) => {
+                    return Err(format!(
+                        "its last record is torn ({} bytes)",
+                        self.len - start
+                    ))
+                }
+                Err(e) => return Err(format!("record {steps} is damaged ({e})")),
+            };
+        if self.plan.is_some() && rec.k != want {
+            return Err(format!("record {steps} is of step {}, not {want}", rec.k));
         }
+        Ok(Some(rec))
+    }
+
+    /// The rows of one step record; `t` is scratch.
+    fn write_step(&self, c: &mut CsvOut, t: &mut String, rec: BinStep) -> anyhow::Result<()> {
         use std::fmt::Write as _;
         t.clear();
-        write!(t, "{:.*}", h.t_decimals as usize, rec.k as f64 * h.step).ok();
+        write!(
+            t,
+            "{:.*}",
+            self.h.t_decimals as usize,
+            rec.k as f64 * self.h.step
+        )
+        .ok();
         for (id, s) in rec.rows {
             c.serialize(TrajectoryRow {
                 t: t.as_str(),
@@ -153,9 +169,37 @@ pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
                 omega: s[4],
                 tau_r: s[5],
                 tau_l: s[6],
-            })
-            .map_err(|e| other(e.into()))?;
+            })?;
         }
+        Ok(())
+    }
+}
+
+/// Turns the run's binary log into `trajectory.csv`: `trajectory.zst`
+/// (f32 values) when there is one, else `trajectory.bin` (the same bytes a
+/// CSV run writes); whole steps only.
+pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
+    if dir.join(super::compact::COMPACT_FILE).exists() {
+        return super::compact::export(dir);
+    }
+    let mut log = open_bin(dir.join("trajectory.bin"))?;
+    let every = log.plan.map_or(1, |p| p.every.max(1));
+    let out = dir.join("trajectory.csv");
+    let other = |e: anyhow::Error| ExportError::Other(format!("{e:#}"));
+    let mut c = csv_out(&out).map_err(other)?;
+    let mut t = String::new();
+    let mut steps = 0u64;
+    let mut damaged = None;
+    loop {
+        let rec = match log.record(steps, steps.saturating_mul(every)) {
+            Ok(Some(rec)) => rec,
+            Ok(None) => break,
+            Err(why) => {
+                damaged = Some(why);
+                break;
+            }
+        };
+        log.write_step(&mut c, &mut t, rec).map_err(other)?;
         steps += 1;
         c.commit(false).map_err(other)?;
     }
@@ -163,7 +207,7 @@ pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
     Ok(Exported {
         path: out,
         steps,
-        expected: plan.map(|p| p.steps / every + 1),
+        expected: log.plan.map(|p| p.steps / every + 1),
         damaged,
     })
 }

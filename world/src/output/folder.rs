@@ -63,6 +63,31 @@ fn io_err(dir: &Path, what: &'static str) -> impl FnOnce(io::Error) -> FolderErr
     move |err| FolderError::Io { what, err }
 }
 
+/// Opens the lock file at `path`, creating it if there is none: the file
+/// and whether this process created it.
+fn open_lock_file(dir: &Path, path: &Path) -> Result<(File, bool), FolderError> {
+    match File::options()
+        .read(true)
+        .write(true)
+        .create_new(true)
+        .open(path)
+    {
+        Ok(f) => Ok((f, true)),
+        Err(e) if e.kind() == io::ErrorKind::AlreadyExists => Ok((
+            File::options()
+                .read(true)
+                .write(true)
+                .open(path)
+                .map_err(io_err(dir, "cannot open the lock file of output folder {}"))?,
+            false,
+        )),
+        Err(e) => Err(io_err(
+            dir,
+            "cannot create the lock file of output folder {}",
+        )(e)),
+    }
+}
+
 /// The lock of an output folder, held until dropped.
 #[derive(Debug)]
 pub struct FolderLock {
@@ -81,75 +106,14 @@ impl FolderLock {
         // a lock file removed by its owner between our open and our flock
         // is not the lock any more: try again with the new one
         for _ in 0..16 {
-            let (file, created) = match File::options()
-                .read(true)
-                .write(true)
-                .create_new(true)
-                .open(&path)
-            {
-                Ok(f) => (f, true),
-                Err(e) if e.kind() == io::ErrorKind::AlreadyExists => (
-                    File::options()
-                        .read(true)
-                        .write(true)
-                        .open(&path)
-                        .map_err(io_err(dir, "cannot open the lock file of output folder {}"))?,
-                    false,
-                ),
-                Err(e) => {
-                    return Err(io_err(
-                        dir,
-                        "cannot create the lock file of output folder {}",
-                    )(e))
-                }
-            };
+            let (file, created) = open_lock_file(dir, &path)?;
             let mut lock = FolderLock {
                 file,
                 path: path.clone(),
                 created,
             };
-            if let Err(err) = lock.try_lock() {
-                let (pid, run) = lock.holder();
-                if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
-                    lock.created = false;
-                    // its world is dead: the lock is its write guard's,
-                    // which lets go once the folder is mended
-                    let dead = pid.filter(|&p| !flock_transport::registry::pid_alive(p));
-                    match dead {
-                        Some(_) if lock.wait_for_lock(GUARD_WAIT) => {}
-                        Some(pid) => {
-                            return Err(FolderError::HeldAfterDeath {
-                                dir: dir.to_owned(),
-                                pid,
-                            })
-                        }
-                        None => {
-                            return Err(FolderError::Locked {
-                                dir: dir.to_owned(),
-                                pid: pid.unwrap_or(0),
-                                run,
-                            })
-                        }
-                    }
-                } else if let Some(p) =
-                    // no flock here (some network file systems): the pid decides
-                    pid.filter(|&p| {
-                        p != std::process::id() && flock_transport::registry::pid_alive(p)
-                    })
-                {
-                    lock.created = false;
-                    return Err(FolderError::Locked {
-                        dir: dir.to_owned(),
-                        pid: p,
-                        run,
-                    });
-                }
-            }
-            let same = match (lock.file.metadata(), std::fs::metadata(&path)) {
-                (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
-                _ => false,
-            };
-            if same {
+            lock.take(dir)?;
+            if lock.is_at(&path) {
                 return Ok(lock);
             }
             lock.created = false;
@@ -158,6 +122,58 @@ impl FolderLock {
             dir,
             "the lock file of output folder {} keeps changing",
         )(io::Error::other("giving up")))
+    }
+
+    /// Locks the open lock file, or says who holds it: a live world, or a
+    /// dead one whose write guard does not let go.
+    fn take(&mut self, dir: &Path) -> Result<(), FolderError> {
+        let Err(err) = self.try_lock() else {
+            return Ok(());
+        };
+        let (pid, run) = self.holder();
+        if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
+            self.created = false;
+            // its world is dead: the lock is its write guard's,
+            // which lets go once the folder is mended
+            let dead = pid.filter(|&p| !flock_transport::registry::pid_alive(p));
+            match dead {
+                Some(_) if self.wait_for_lock(GUARD_WAIT) => {}
+                Some(pid) => {
+                    return Err(FolderError::HeldAfterDeath {
+                        dir: dir.to_owned(),
+                        pid,
+                    })
+                }
+                None => {
+                    return Err(FolderError::Locked {
+                        dir: dir.to_owned(),
+                        pid: pid.unwrap_or(0),
+                        run,
+                    })
+                }
+            }
+        } else if let Some(p) =
+            // no flock here (some network file systems): the pid decides
+            pid.filter(|&p| {
+                p != std::process::id() && flock_transport::registry::pid_alive(p)
+            })
+        {
+            self.created = false;
+            return Err(FolderError::Locked {
+                dir: dir.to_owned(),
+                pid: p,
+                run,
+            });
+        }
+        Ok(())
+    }
+
+    /// The locked file is still the one at `path` (not removed meanwhile).
+    fn is_at(&self, path: &Path) -> bool {
+        match (self.file.metadata(), std::fs::metadata(path)) {
+            (Ok(a), Ok(b)) => a.ino() == b.ino() && a.dev() == b.dev(),
+            _ => false,
+        }
     }
 
     /// flock(2) without waiting.

@@ -184,6 +184,20 @@ impl Procs {
         }
     }
 
+    /// What `label`, started with a piped stderr, wrote there (read to its
+    /// end: call it once the process has exited).
+    pub fn stderr_of(&mut self, label: &str) -> String {
+        use std::io::Read;
+        let mut err = String::new();
+        self.get(label)
+            .stderr
+            .take()
+            .expect("a piped stderr")
+            .read_to_string(&mut err)
+            .expect("stderr reads");
+        err
+    }
+
     pub fn kill_all(&mut self) {
         for (_, c) in &mut self.list {
             if c.try_wait().ok().flatten().is_none() {
@@ -223,6 +237,14 @@ pub fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
         std::thread::sleep(Duration::from_millis(10));
     }
     f()
+}
+
+/// Waits up to `timeout` until the file at `path` has more than `bytes`
+/// (a run's trajectory: the run has got going).
+pub fn wait_for_bytes(path: &Path, bytes: u64, timeout: Duration) -> bool {
+    wait_until(timeout, || {
+        std::fs::metadata(path).is_ok_and(|m| m.len() > bytes)
+    })
 }
 
 /// Whether nothing holds the lock of output folder `out` (flock(2) of its
@@ -325,16 +347,59 @@ pub fn start_flock_with(
     out: &Path,
     world_args: &[&str],
 ) {
+    start_flock_each(procs, scenario, mode, run, out, world_args, |_, _| {});
+}
+
+/// [`start_flock_with`], each agent's command first given to `agent` with
+/// its robot id (extra options for some: a trace, a misbehaviour); returns
+/// the world's pid.
+pub fn start_flock_each(
+    procs: &mut Procs,
+    scenario: &Path,
+    mode: &str,
+    run: &str,
+    out: &Path,
+    world_args: &[&str],
+    agent: impl Fn(u32, &mut Command),
+) -> u32 {
     let sc = flock_transport::load_scenario(scenario).expect("scenario");
-    procs.spawn(
+    let world = procs.spawn(
         "world",
         world_cmd(scenario, mode, run, out).args(world_args),
     );
     if sc.leader.is_some() {
         procs.spawn("leader", &mut leader_cmd(run, scenario));
     }
-    for id in &sc.ids {
-        procs.spawn(&format!("agent-{id}"), &mut agent_cmd(run, *id));
+    for &id in &sc.ids {
+        let mut a = agent_cmd(run, id);
+        agent(id, &mut a);
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    world
+}
+
+/// What most process tests set up first: a unique run name, a scratch
+/// folder (removed on drop) holding the shipped scenario `name` cut to
+/// `seconds`, and the run's output folder in it.
+pub struct Setup {
+    pub run: String,
+    pub dir: TempDir,
+    pub out: PathBuf,
+    pub scen: PathBuf,
+}
+
+impl Setup {
+    pub fn new(tag: &str, name: &str, seconds: f64) -> Self {
+        let run = unique_run(tag);
+        let dir = TempDir::new(tag);
+        let out = dir.path().join("out");
+        let scen = with_duration(name, seconds, dir.path());
+        Setup {
+            run,
+            dir,
+            out,
+            scen,
+        }
     }
 }
 
@@ -346,19 +411,22 @@ pub fn summary(out: &Path) -> serde_json::Value {
 /// Runs a scenario in-process (through the library) into `out`.
 pub fn in_process(scenario: &Path, out: &Path) -> world::observe::Summary {
     let sc = flock_transport::load_scenario(scenario).expect("scenario");
+    run_with(sc, &mut world::InProcess, out)
+}
+
+/// Runs `sc` through the library into `out`, the torques from `ctl` (the
+/// in-process engine, or one that changes some of its torques).
+pub fn run_with(
+    sc: flock::Scenario,
+    ctl: &mut dyn world::Controllers,
+    out: &Path,
+) -> world::observe::Summary {
     let w = world::World::new(sc);
     let mut o = world::output::RunOutput::create(out, &w, world::output::LogOptions::default())
         .expect("output");
-    world::run(
-        w,
-        &mut world::InProcess,
-        &mut o,
-        "in-process",
-        &mut (),
-        &|| false,
-    )
-    .expect("in-process run")
-    .summary
+    world::run(w, ctl, &mut o, "in-process", &mut (), &|| false)
+        .expect("in-process run")
+        .summary
 }
 
 /// The in-process engine replaying what a multi-process run reports: the
@@ -423,19 +491,8 @@ pub fn replay(scenario: &std::path::Path, run_out: &std::path::Path, out: &std::
         Err(_) => Vec::new(),
     };
     std::fs::create_dir_all(out).unwrap();
-    let w = world::World::new(sc);
-    let mut o =
-        world::output::RunOutput::create(out, &w, world::output::LogOptions::default()).unwrap();
-    let r = world::run(
-        w,
-        &mut Replay { leader, held },
-        &mut o,
-        "in-process",
-        &mut (),
-        &|| false,
-    )
-    .unwrap();
-    assert!(r.summary.completed);
+    let s = run_with(sc, &mut Replay { leader, held }, out);
+    assert!(s.completed);
 }
 
 /// A run's `events.csv` as (step, kind, robot, detail) rows.

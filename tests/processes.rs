@@ -486,15 +486,7 @@ fn the_world_names_the_agents_that_never_came() {
             .wait("world", Duration::from_secs(timeout + 30))
             .expect("the world gives up");
         assert!(!st.success());
-        let mut err = String::new();
-        use std::io::Read;
-        procs
-            .get("world")
-            .stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
+        let err = procs.stderr_of("world");
         assert!(
             err.contains(&format!(
                 "after {timeout} s still waiting for the agents of robots "
@@ -543,18 +535,20 @@ fn long_ch5(dir: &std::path::Path) -> std::path::PathBuf {
 
 #[test]
 fn sigint_to_the_world_ends_the_run_cleanly_and_keeps_every_step() {
-    let run = unique_run("sigint");
-    let dir = TempDir::new("sigint");
-    let out = dir.path().join("out");
-    let scen = long_ch5(dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("sigint", "thesis-ch5.toml", 600.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
     // let it run a while
-    assert!(wait_until(Duration::from_secs(60), || {
-        std::fs::metadata(out.join("trajectory.csv"))
-            .map(|m| m.len() > 200_000)
-            .unwrap_or(false)
-    }));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        200_000,
+        Duration::from_secs(60),
+    ));
     procs.kill("world", libc::SIGINT);
     let st = procs
         .wait("world", Duration::from_secs(20))
@@ -604,18 +598,19 @@ fn sigint_while_the_world_waits_for_its_agents_is_a_clean_stop() {
 
 #[test]
 fn a_second_agent_with_a_live_id_is_refused() {
-    let run = unique_run("dup");
-    let dir = TempDir::new("dup");
-    let out = dir.path().join("out");
-    let scen = long_ch5(dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("dup", "thesis-ch5.toml", 600.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
-    assert!(wait_until(Duration::from_secs(60), || out
-        .join("trajectory.csv")
-        .exists()
-        && std::fs::metadata(out.join("trajectory.csv"))
-            .map(|m| m.len() > 10_000)
-            .unwrap_or(false)));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        10_000,
+        Duration::from_secs(60),
+    ));
     let mut dup = agent_cmd(&run, 3);
     dup.stderr(std::process::Stdio::piped());
     procs.spawn("dup", &mut dup);
@@ -623,15 +618,7 @@ fn a_second_agent_with_a_live_id_is_refused() {
         .wait("dup", Duration::from_secs(20))
         .expect("the duplicate gives up");
     assert_eq!(st.code(), Some(2));
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("dup")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("dup");
     assert!(err.contains("already has a live agent"), "{err}");
     // an id the run does not have is refused too
     let mut stranger = agent_cmd(&run, 77);
@@ -641,14 +628,7 @@ fn a_second_agent_with_a_live_id_is_refused() {
         .wait("stranger", Duration::from_secs(20))
         .expect("refused");
     assert_eq!(st.code(), Some(2));
-    let mut err = String::new();
-    procs
-        .get("stranger")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("stranger");
     assert!(err.contains("not part of run"), "{err}");
     procs.kill("world", libc::SIGINT);
     assert!(procs
@@ -749,10 +729,12 @@ fn a_service_of_another_layout_is_refused_not_misread() {
 #[test]
 fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
     for policy in ["coast", "remove"] {
-        let run = unique_run(policy);
-        let dir = TempDir::new(policy);
-        let out = dir.path().join("out");
-        let scen = with_duration("thesis-ch5.toml", 300.0, dir.path());
+        let Setup {
+            run,
+            dir: _dir,
+            out,
+            scen,
+        } = Setup::new(policy, "thesis-ch5.toml", 300.0);
         let mut procs = Procs::default();
         let mut w = world_cmd(&scen, "lockstep", &run, &out);
         w.args(["--lost", policy]);
@@ -760,11 +742,11 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         for id in 1..=10u32 {
             procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
         }
-        assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
-            out.join("trajectory.csv")
-        )
-        .map(|m| m.len() > 100_000)
-        .unwrap_or(false)));
+        assert!(wait_for_bytes(
+            &out.join("trajectory.csv"),
+            100_000,
+            Duration::from_secs(60),
+        ));
         procs.kill("agent-7", libc::SIGKILL);
         if policy == "remove" {
             // a restarted agent of a removed robot is refused with an event
@@ -872,17 +854,19 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
 
 #[test]
 fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obstacle() {
-    let run = unique_run("obst");
-    let dir = TempDir::new("obst");
-    let out = dir.path().join("out");
-    let scen = with_duration("thesis-ch6.toml", 60.0, dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("obst", "thesis-ch6.toml", 60.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
-    assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
-        out.join("trajectory.csv")
-    )
-    .map(|m| m.len() > 300_000)
-    .unwrap_or(false)));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        300_000,
+        Duration::from_secs(60),
+    ));
     procs.kill("agent-3", libc::SIGKILL);
     let st = procs
         .wait("world", Duration::from_secs(300))
@@ -923,10 +907,12 @@ fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obst
 
 #[test]
 fn a_stopped_agent_or_leader_is_unresponsive_in_lockstep_and_rejoins_when_continued() {
-    let run = unique_run("stopl");
-    let dir = TempDir::new("stopl");
-    let out = dir.path().join("out");
-    let scen = with_duration("thesis-ch6.toml", 120.0, dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("stopl", "thesis-ch6.toml", 120.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
     let len = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
@@ -978,11 +964,11 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     let mut waiting = agent_cmd(&run, 10);
     waiting.arg("--wait");
     procs.spawn("agent-10", &mut waiting);
-    assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
-        out.join("trajectory.csv")
-    )
-    .map(|m| m.len() > 50_000)
-    .unwrap_or(false)));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        50_000,
+        Duration::from_secs(60),
+    ));
     procs.kill("world", libc::SIGKILL);
     // its write guard exits once it has mended the folder
     assert!(wait_unlocked(&out, Duration::from_secs(30)));
@@ -996,15 +982,7 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
             "agent {id}"
         );
     }
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("agent-1")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("agent-1");
     assert!(err.contains("is gone"), "{err}");
     // agent 10 waits for a new world of the same run
     assert!(procs.get("agent-10").try_wait().unwrap().is_none());

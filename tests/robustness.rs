@@ -147,9 +147,7 @@ fn last_traced_step(trace: &Path) -> u64 {
 /// the world had sent to agent 1.
 fn kill_the_world(procs: &mut Procs, out: &Path, bytes: u64, after: Duration, trace: &Path) -> u64 {
     assert!(
-        wait_until(Duration::from_secs(120), || {
-            std::fs::metadata(out.join("trajectory.csv")).is_ok_and(|m| m.len() > bytes)
-        }),
+        wait_for_bytes(&out.join("trajectory.csv"), bytes, Duration::from_secs(120)),
         "the run did not get going"
     );
     std::thread::sleep(after);
@@ -211,23 +209,21 @@ impl Drop for Cleanup {
 #[test]
 fn a_world_killed_mid_run_leaves_whole_parseable_files() {
     let _g = serial();
-    let run = unique_run("sigkill");
-    let dir = TempDir::new("sigkill");
-    let out = dir.path().join("out");
     // chapter 7: a leader and an obstacle, so leader.csv too
-    let scen = with_duration("thesis-ch7.toml", 600.0, dir.path());
+    let Setup {
+        run,
+        dir,
+        out,
+        scen,
+    } = Setup::new("sigkill", "thesis-ch7.toml", 600.0);
     let trace = dir.path().join("trace-1.csv");
     let _cleanup = Cleanup(run.clone());
     let mut procs = Procs::default();
-    let world_pid = procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
-    procs.spawn("leader", &mut leader_cmd(&run, &scen));
-    for id in 1..=10u32 {
-        let mut a = agent_cmd(&run, id);
+    let world_pid = start_flock_each(&mut procs, &scen, "lockstep", &run, &out, &[], |id, a| {
         if id == 1 {
             a.arg("--trace").arg(&trace);
         }
-        procs.spawn(&format!("agent-{id}"), &mut a);
-    }
+    });
     // well past the first 64 KiB block
     let sent = kill_the_world(
         &mut procs,
@@ -269,21 +265,20 @@ fn a_world_killed_mid_run_leaves_whole_parseable_files() {
 #[test]
 fn a_killed_realtime_world_loses_about_100_ms_at_most() {
     let _g = serial();
-    let run = unique_run("sigkillrt");
-    let dir = TempDir::new("sigkillrt");
-    let out = dir.path().join("out");
-    let scen = with_duration("thesis-ch5.toml", 600.0, dir.path());
+    let Setup {
+        run,
+        dir,
+        out,
+        scen,
+    } = Setup::new("sigkillrt", "thesis-ch5.toml", 600.0);
     let trace = dir.path().join("trace-1.csv");
     let _cleanup = Cleanup(run.clone());
     let mut procs = Procs::default();
-    let world_pid = procs.spawn("world", &mut world_cmd(&scen, "realtime", &run, &out));
-    for id in 1..=10u32 {
-        let mut a = agent_cmd(&run, id);
+    let world_pid = start_flock_each(&mut procs, &scen, "realtime", &run, &out, &[], |id, a| {
         if id == 1 {
             a.arg("--trace").arg(&trace);
         }
-        procs.spawn(&format!("agent-{id}"), &mut a);
-    }
+    });
     // 10 ms per step: a 64 KiB block holds ~0.7 s of steps, the 100 ms rule
     // writes ~10 steps at a time. Kill it 350 ms after a write: on blocks
     // alone, nothing would have been written since.
@@ -334,15 +329,7 @@ fn killed_mid_write(scen: &Path, out: &Path, extra: &[&str]) -> String {
         "the write guard did not exit"
     );
     // (the guard, which shares the world's stderr, has exited: this ends)
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("world")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("world");
     err
 }
 
@@ -411,39 +398,26 @@ impl world::Controllers for Holding {
 fn holding_run(scen: &Path, out: &Path, index: usize, from: u64) {
     std::fs::create_dir_all(out).unwrap();
     let sc = flock_transport::load_scenario(scen).unwrap();
-    let w = world::World::new(sc);
-    let mut o =
-        world::output::RunOutput::create(out, &w, world::output::LogOptions::default()).unwrap();
-    let r = world::run(
-        w,
-        &mut Holding { index, from },
-        &mut o,
-        "in-process",
-        &mut (),
-        &|| false,
-    )
-    .unwrap();
-    assert!(r.summary.completed);
+    assert!(run_with(sc, &mut Holding { index, from }, out).completed);
 }
 
 /// A lockstep flock where agent `bad` misbehaves from step `from` on.
 fn misbehaving(kind: &str, bad: u32, from: u64, duration: f64) {
     let _g = serial();
-    let run = unique_run(kind);
-    let dir = TempDir::new(kind);
-    let out = dir.path().join("out");
-    let scen = with_duration("thesis-ch5.toml", duration, dir.path());
+    let Setup {
+        run,
+        dir,
+        out,
+        scen,
+    } = Setup::new(kind, "thesis-ch5.toml", duration);
     let steps = (duration / 0.01).round() as u64;
     let _cleanup = Cleanup(run.clone());
     let mut procs = Procs::default();
-    procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
-    for id in 1..=10u32 {
-        let mut a = agent_cmd(&run, id);
+    start_flock_each(&mut procs, &scen, "lockstep", &run, &out, &[], |id, a| {
         if id == bad {
             a.args(["--misbehave", kind, "--misbehave-from", &from.to_string()]);
         }
-        procs.spawn(&format!("agent-{id}"), &mut a);
-    }
+    });
     // bounded: a world that hangs on the bad agent fails here
     let st = procs
         .wait("world", Duration::from_secs(120))
@@ -573,15 +547,7 @@ fn a_multi_process_run_that_diverges_stops_cleanly_and_keeps_its_output() {
         .wait("world", Duration::from_secs(60))
         .expect("the world stops");
     assert_eq!(st.code(), Some(3));
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("world")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("world");
     // the in-process engine on the same scenario is the reference: the
     // lockstep run diverges at its step, for its robot
     let ip = dir.path().join("in-process");

@@ -56,36 +56,7 @@ pub fn misbehave(msg: &mut TorqueMsg, step: u64, m: Option<Misbehaviour>) {
 mod tests {
     use super::*;
     use crate::answer;
-    use flock::body::Body;
-    use flock_transport::msg::{NeighbourhoodHeader, WireLaw};
-
-    fn body(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Body {
-        Body {
-            p: [x, y],
-            theta,
-            v,
-            omega,
-        }
-    }
-
-    fn scenario(name: &str) -> flock::Scenario {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../scenarios")
-            .join(name);
-        flock_transport::load_scenario(&p).unwrap()
-    }
-
-    fn header(law: &flock::Law, step: u64, own: Body) -> NeighbourhoodHeader {
-        NeighbourhoodHeader {
-            step,
-            robot: 3,
-            t_publish_ns: 12345,
-            t: step as f64 * 0.01,
-            own: own.into(),
-            law: WireLaw::from(law),
-            ..Default::default()
-        }
-    }
+    use crate::tests::{body, header, scenario};
 
     #[test]
     fn misbehaviours_parse_by_name() {

@@ -233,14 +233,15 @@ mod tests {
     use super::*;
     use std::path::Path;
 
-    fn scenario(name: &str) -> flock::Scenario {
+    /// A shipped scenario, loaded.
+    pub(crate) fn scenario(name: &str) -> flock::Scenario {
         let p = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../scenarios")
             .join(name);
         flock_transport::load_scenario(&p).unwrap()
     }
 
-    fn body(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Body {
+    pub(crate) fn body(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Body {
         Body {
             p: [x, y],
             theta,
@@ -250,7 +251,7 @@ mod tests {
     }
 
     /// A neighbourhood header for robot 3 at step `step` under `law`.
-    fn header(law: &flock::Law, step: u64, own: Body) -> NeighbourhoodHeader {
+    pub(crate) fn header(law: &flock::Law, step: u64, own: Body) -> NeighbourhoodHeader {
         NeighbourhoodHeader {
             step,
             robot: 3,

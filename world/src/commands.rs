@@ -1,4 +1,4 @@
-//! The small commands of `world`: generate, export (CSV), info, runs, plot,
+//! The small commands of `world`: generate, export (CSV, MCAP), info, runs, plot,
 //! clean. Each returns the exit code.
 
 use anyhow::{Context, Result};
@@ -36,14 +36,33 @@ pub fn export_csv(dir: &Path) -> Result<i32> {
                 None => exit::OK,
             })
         }
-        Err(e) => {
-            eprintln!("error: {e}");
-            Ok(if e.is_bad_input() {
-                exit::BAD_INPUT
-            } else {
-                exit::OTHER
-            })
+        Err(e) => Ok(refused(&e, e.is_bad_input())),
+    }
+}
+
+/// `world export <dir> --mcap`.
+pub fn export_mcap(dir: &Path) -> Result<i32> {
+    match output::mcap_out::export_mcap(dir) {
+        Ok(x) => {
+            let [scene, _, metrics, events] = x.messages;
+            println!(
+                "wrote {} ({scene} scenes, {metrics} metrics, {events} events)",
+                x.path.display()
+            );
+            Ok(exit::OK)
         }
+        Err(e) => Ok(refused(&e, e.is_bad_input())),
+    }
+}
+
+/// An export refused: the reason printed; bad input (exit 2) or another
+/// failure.
+fn refused(e: &dyn std::fmt::Display, bad_input: bool) -> i32 {
+    eprintln!("error: {e}");
+    if bad_input {
+        exit::BAD_INPUT
+    } else {
+        exit::OTHER
     }
 }
 

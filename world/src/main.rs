@@ -109,28 +109,6 @@ fn main() {
     std::process::exit(code);
 }
 
-/// `world export <dir> --mcap`.
-fn export_mcap(dir: &std::path::Path) -> Result<i32> {
-    match output::mcap_out::export_mcap(dir) {
-        Ok(x) => {
-            let [scene, _, metrics, events] = x.messages;
-            println!(
-                "wrote {} ({scene} scenes, {metrics} metrics, {events} events)",
-                x.path.display()
-            );
-            Ok(exit::OK)
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            Ok(if e.is_bad_input() {
-                exit::BAD_INPUT
-            } else {
-                exit::OTHER
-            })
-        }
-    }
-}
-
 /// `world view <dir>`: serves the replay until Ctrl-C.
 fn view(dir: &std::path::Path, addr: std::net::SocketAddr) -> Result<i32> {
     flock_transport::signal::install();
@@ -154,7 +132,7 @@ fn real_main(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::Run(a) => run_cmd(a),
         Cmd::Generate { opts, out } => commands::generate(&opts, &out),
-        Cmd::Export { dir, mcap: true } => export_mcap(&dir),
+        Cmd::Export { dir, mcap: true } => commands::export_mcap(&dir),
         Cmd::View { dir, addr } => view(&dir, addr),
         Cmd::Export { dir, mcap: false } => commands::export_csv(&dir),
         Cmd::Info(a) => commands::info(&a),

@@ -18,8 +18,8 @@
 //! columns (XOR with the step before gained 1 % more: not done). f32 keeps
 //! about 7 significant digits: 10 µm at 100 m, 1e-7 rad of θ.
 
-use super::block::{csv_out, BlockFile, CsvOut, WriteError};
-use super::export::{open_log_file, ExportError, Exported};
+use super::block::{BlockFile, CsvOut, WriteError};
+use super::export::{export_steps, open_log_file, ExportError, Exported, StepLog};
 use std::io::{self, Read, Write};
 use std::path::Path;
 
@@ -209,39 +209,43 @@ fn write_step(
     Ok(())
 }
 
+/// `trajectory.zst` past its header, with the bytes of the last record read.
+struct CompactLog<R> {
+    r: R,
+    h: CompactHeader,
+    buf: Vec<u8>,
+}
+
+impl<R: Read> StepLog for CompactLog<R> {
+    /// The record's step and number of robots (its planes in `buf`).
+    type Record = (u64, usize);
+
+    fn record(&mut self, steps: u64, want: u64) -> Result<Option<(u64, usize)>, String> {
+        read_record(&mut self.r, self.h.ids.len(), steps, want, &mut self.buf)
+    }
+
+    fn write_step(
+        &self,
+        c: &mut CsvOut,
+        t: &mut String,
+        (k, n): (u64, usize),
+    ) -> anyhow::Result<()> {
+        write_step(c, t, &self.h, k, n, &self.buf)
+    }
+}
+
 /// Turns `trajectory.zst` into `trajectory.csv` (the f32 values, printed
 /// shortest), whole steps only.
 pub fn export(dir: &Path) -> Result<Exported, ExportError> {
-    let (mut r, h) = open_log(dir)?;
+    let (r, h) = open_log(dir)?;
     let every = h.every.max(1);
-    let out = dir.join("trajectory.csv");
-    let other = |e: anyhow::Error| ExportError::Other(format!("{e:#}"));
-    let mut c = csv_out(&out).map_err(other)?;
-    let mut t = String::new();
-    let mut steps = 0u64;
-    let mut damaged = None;
-    let mut buf = Vec::new();
-    loop {
-        let want = steps.saturating_mul(every);
-        let (k, n) = match read_record(&mut r, h.ids.len(), steps, want, &mut buf) {
-            Ok(Some(record)) => record,
-            Ok(None) => break,
-            Err(why) => {
-                damaged = Some(why);
-                break;
-            }
-        };
-        write_step(&mut c, &mut t, &h, k, n, &buf).map_err(other)?;
-        steps += 1;
-        c.commit(false).map_err(other)?;
-    }
-    c.commit(true).map_err(other)?;
-    Ok(Exported {
-        path: out,
-        steps,
-        expected: Some(h.steps / every + 1),
-        damaged,
-    })
+    let expected = Some(h.steps / every + 1);
+    let log = CompactLog {
+        r,
+        h,
+        buf: Vec::new(),
+    };
+    export_steps(dir, log, every, expected)
 }
 
 /// `trajectory.csv`'s row with the log's f32 values (printed shortest).

@@ -119,9 +119,59 @@ fn open_bin(bin: PathBuf) -> Result<BinLog, ExportError> {
     Ok(BinLog { r, len, h, plan })
 }
 
-impl BinLog {
-    /// Step record number `steps` (of step `want` when the log has a
-    /// plan): `None` at the end of the file, or why the file is damaged.
+/// A run's binary log read step record by step record
+/// (`trajectory.bin`, `trajectory.zst`).
+pub(super) trait StepLog {
+    /// What one record holds until its rows are written.
+    type Record;
+    /// Step record number `steps` (of step `want`): `None` at the clean
+    /// end of the file, or why the file is damaged there.
+    fn record(&mut self, steps: u64, want: u64) -> Result<Option<Self::Record>, String>;
+    /// The rows of one record into `trajectory.csv`; `t` is scratch.
+    fn write_step(&self, c: &mut CsvOut, t: &mut String, rec: Self::Record) -> anyhow::Result<()>;
+}
+
+/// Writes `dir/trajectory.csv` from `log` (which logged every `every`-th
+/// step, `expected` records if it says), whole steps only.
+pub(super) fn export_steps<L: StepLog>(
+    dir: &Path,
+    mut log: L,
+    every: u64,
+    expected: Option<u64>,
+) -> Result<Exported, ExportError> {
+    let out = dir.join("trajectory.csv");
+    let other = |e: anyhow::Error| ExportError::Other(format!("{e:#}"));
+    let mut c = csv_out(&out).map_err(other)?;
+    let mut t = String::new();
+    let mut steps = 0u64;
+    let mut damaged = None;
+    loop {
+        let rec = match log.record(steps, steps.saturating_mul(every)) {
+            Ok(Some(rec)) => rec,
+            Ok(None) => break,
+            Err(why) => {
+                damaged = Some(why);
+                break;
+            }
+        };
+        log.write_step(&mut c, &mut t, rec).map_err(other)?;
+        steps += 1;
+        c.commit(false).map_err(other)?;
+    }
+    c.commit(true).map_err(other)?;
+    Ok(Exported {
+        path: out,
+        steps,
+        expected,
+        damaged,
+    })
+}
+
+impl StepLog for BinLog {
+    /// The record as it was written (the log's doubles).
+    type Record = BinStep;
+
+    /// (Of step `want` only when the log has a plan: version 1 has none.)
     fn record(&mut self, steps: u64, want: u64) -> Result<Option<BinStep>, String> {
         let start = self.r.1;
         if start >= self.len {
@@ -147,7 +197,6 @@ impl BinLog {
         Ok(Some(rec))
     }
 
-    /// The rows of one step record; `t` is scratch.
     fn write_step(&self, c: &mut CsvOut, t: &mut String, rec: BinStep) -> anyhow::Result<()> {
         use std::fmt::Write as _;
         t.clear();
@@ -182,34 +231,10 @@ pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
     if dir.join(super::compact::COMPACT_FILE).exists() {
         return super::compact::export(dir);
     }
-    let mut log = open_bin(dir.join("trajectory.bin"))?;
+    let log = open_bin(dir.join("trajectory.bin"))?;
     let every = log.plan.map_or(1, |p| p.every.max(1));
-    let out = dir.join("trajectory.csv");
-    let other = |e: anyhow::Error| ExportError::Other(format!("{e:#}"));
-    let mut c = csv_out(&out).map_err(other)?;
-    let mut t = String::new();
-    let mut steps = 0u64;
-    let mut damaged = None;
-    loop {
-        let rec = match log.record(steps, steps.saturating_mul(every)) {
-            Ok(Some(rec)) => rec,
-            Ok(None) => break,
-            Err(why) => {
-                damaged = Some(why);
-                break;
-            }
-        };
-        log.write_step(&mut c, &mut t, rec).map_err(other)?;
-        steps += 1;
-        c.commit(false).map_err(other)?;
-    }
-    c.commit(true).map_err(other)?;
-    Ok(Exported {
-        path: out,
-        steps,
-        expected: log.plan.map(|p| p.steps / every + 1),
-        damaged,
-    })
+    let expected = log.plan.map(|p| p.steps / every + 1);
+    export_steps(dir, log, every, expected)
 }
 
 /// A reader that counts the bytes it gave.

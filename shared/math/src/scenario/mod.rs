@@ -155,6 +155,13 @@ impl Scenario {
 mod tests {
     use super::*;
 
+    /// The file of `scenarios/thesis-ch7.toml`, parsed (not validated).
+    pub(super) fn ch7() -> file::ScenarioFile {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../scenarios/thesis-ch7.toml");
+        toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    }
+
     const MINI: &str = r#"
 algorithm = "flocking"
 duration = 1.0

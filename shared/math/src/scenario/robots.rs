@@ -4,7 +4,7 @@
 //! the key that placed the robot.
 
 use super::file::*;
-use super::validate::{bad, finite, positive, Invalid};
+use super::validate::{bad, finite, positive, within_guard, Invalid};
 use crate::leader::LeaderSpec;
 use crate::model::RobotState;
 use crate::random::SplitMix64;
@@ -128,32 +128,17 @@ fn initial_state(
 ) -> Result<RobotState, Invalid> {
     let random_headings = file.random.map(|r| r.headings).unwrap_or(false);
     let jitter = file.random.map(|r| r.position_jitter).unwrap_or(0.0);
-    let guard = file.guard;
     for (f, c) in [("p", r.p[0]), ("p", r.p[1]), ("v", r.v), ("omega", r.omega)] {
         if !c.is_finite() {
             return bad(&placed(file, r.id, f), format!("must be finite, got {c}"));
         }
     }
-    if r.v.abs() > guard.max_speed {
-        return bad(
-            &placed(file, r.id, "v"),
-            format!(
-                "initial speed |v| = {} exceeds the divergence guard's max_speed = {}",
-                r.v.abs(),
-                guard.max_speed
-            ),
-        );
-    }
-    if r.omega.abs() > guard.max_yaw_rate {
-        return bad(
-            &placed(file, r.id, "omega"),
-            format!(
-                "initial yaw rate |ω| = {} exceeds the divergence guard's max_yaw_rate = {}",
-                r.omega.abs(),
-                guard.max_yaw_rate
-            ),
-        );
-    }
+    within_guard(
+        &file.guard,
+        [r.v, r.omega],
+        [&placed(file, r.id, "v"), &placed(file, r.id, "omega")],
+        ["initial speed |v|", "initial yaw rate |ω|"],
+    )?;
     let mut s = RobotState {
         x: r.p[0],
         y: r.p[1],
@@ -311,11 +296,7 @@ fn outside_obstacles(file: &ScenarioFile, st: &Start) -> Result<(), Invalid> {
 mod tests {
     use super::*;
 
-    fn ch7() -> ScenarioFile {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../scenarios/thesis-ch7.toml");
-        toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-    }
+    use crate::scenario::tests::ch7;
 
     #[test]
     fn robots_are_sorted_and_a_second_id_is_named() {

@@ -215,28 +215,47 @@ fn leader(file: &ScenarioFile) -> Result<Option<LeaderSpec>, Invalid> {
     if !(l.p[0].abs() <= MAX_COORDINATE && l.p[1].abs() <= MAX_COORDINATE) {
         return bad("leader.p", format!("beyond ±{MAX_COORDINATE:e} m"));
     }
-    let guard = file.guard;
-    if l.v.abs() > guard.max_speed {
+    within_guard(
+        &file.guard,
+        [l.v, l.omega],
+        ["leader.v", "leader.omega"],
+        ["|v|", "|ω|"],
+    )?;
+    Ok(Some(l))
+}
+
+/// A speed and a yaw rate (of a robot's or the leader's start) within the
+/// divergence guard, which would stop the run at once otherwise: `keys`
+/// name their fields, `names` the quantities in the message.
+pub(super) fn within_guard(
+    guard: &Guard,
+    [v, omega]: [f64; 2],
+    keys: [&str; 2],
+    names: [&str; 2],
+) -> Result<(), Invalid> {
+    if v.abs() > guard.max_speed {
         return bad(
-            "leader.v",
+            keys[0],
             format!(
-                "|v| = {} exceeds the divergence guard's max_speed = {}",
-                l.v.abs(),
+                "{} = {} exceeds the divergence guard's max_speed = {}",
+                names[0],
+                v.abs(),
                 guard.max_speed
             ),
         );
     }
-    if l.omega.abs() > guard.max_yaw_rate {
+    if omega.abs() > guard.max_yaw_rate {
         return bad(
-            "leader.omega",
+            keys[1],
             format!(
-                "|ω| = {} exceeds the divergence guard's max_yaw_rate = {}",
-                l.omega.abs(),
+                "{} = {} exceeds the divergence guard's max_yaw_rate = {}",
+                names[1],
+                omega.abs(),
                 guard.max_yaw_rate
             ),
         );
     }
-    Ok(Some(l))
+    Ok(())
 }
 
 /// `[[obstacles]]`: finite centres within the coordinate bound, positive
@@ -320,11 +339,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
 mod tests {
     use super::*;
 
-    fn ch7() -> ScenarioFile {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../scenarios/thesis-ch7.toml");
-        toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-    }
+    use crate::scenario::tests::ch7;
 
     #[test]
     fn each_section_refuses_with_its_key() {

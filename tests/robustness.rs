@@ -329,8 +329,7 @@ fn killed_mid_write(scen: &Path, out: &Path, extra: &[&str]) -> String {
         "the write guard did not exit"
     );
     // (the guard, which shares the world's stderr, has exited: this ends)
-    let err = procs.stderr_of("world");
-    err
+    procs.stderr_of("world")
 }
 
 #[test]

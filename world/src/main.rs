@@ -88,18 +88,30 @@ enum Cmd {
     },
     /// Run a scenario over many seeds and parameter values (in-process, in
     /// parallel) and write runs.csv and the success rates (rates.csv).
-    #[command(args_override_self = true)]
+    #[command(
+        args_override_self = true,
+        after_help = "On several machines: `--shard K/N` on each, then `world sweep merge <dirs…> --out <dir>` (see `world sweep merge --help`)."
+    )]
     Sweep(world::sweep::SweepArgs),
 }
 
 fn main() {
-    let cli = Cli::parse();
+    // `world sweep merge <dirs…>` has its own command line (`world sweep`'s
+    // first argument is a scenario file)
+    let args: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let run: Box<dyn FnOnce() -> Result<i32>> = if is_sweep_merge(&args) {
+        let m = world::sweep::MergeArgs::parse_from(&args[2..]);
+        Box::new(move || world::sweep::merge_cli(m))
+    } else {
+        let cli = Cli::parse();
+        Box::new(move || real_main(cli))
+    };
 
     // past RLIMIT_FSIZE a write fails (EFBIG), like on a full disk, instead
     // of killing the world with SIGXFSZ
     // SAFETY: ignoring a signal at start-up, before any thread exists.
     unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) };
-    let code = match real_main(cli) {
+    let code = match run() {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
@@ -107,6 +119,10 @@ fn main() {
         }
     };
     std::process::exit(code);
+}
+
+fn is_sweep_merge(args: &[std::ffi::OsString]) -> bool {
+    args.get(1).is_some_and(|a| a == "sweep") && args.get(2).is_some_and(|a| a == "merge")
 }
 
 /// `world view <dir>`: serves the replay until Ctrl-C.

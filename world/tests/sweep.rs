@@ -439,3 +439,80 @@ fn refused_starts_stop_the_sweep_or_are_left_out_and_listed() {
         assert!(s["why"].as_str().unwrap().contains("collision at t = 0"));
     }
 }
+
+/// `world sweep merge` with these folders; its exit code and stderr.
+fn merge(dirs: &[PathBuf], out: &Path) -> (Option<i32>, String) {
+    let o = world()
+        .args(["sweep", "merge"])
+        .args(dirs)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn three_shards_merged_are_the_whole_sweep_byte_for_byte() {
+    let t = Tmp::new("shards");
+    let sc = scenario("thesis-ch5.toml");
+    let sc = sc.to_str().unwrap();
+    let args = [sc, "--seeds", "1..4", "--set", "gains.gamma_theta=5,10"];
+    sweep(&args, &t.join("whole"));
+    let shard = |k: usize| t.join(&format!("s{k}"));
+    for k in 1..=3 {
+        let part = format!("{k}/3");
+        let mut a = args.to_vec();
+        a.extend(["--shard", part.as_str()]);
+        sweep(&a, &shard(k));
+    }
+    // every run in exactly one shard
+    let key = |r: &HashMap<String, String>| (r["combination"].clone(), r["seed"].clone());
+    let whole: Vec<_> = read_csv(&t.join("whole/runs.csv"))
+        .iter()
+        .map(key)
+        .collect();
+    let mut parts: Vec<_> = (1..=3)
+        .flat_map(|k| read_csv(&shard(k).join("runs.csv")))
+        .map(|r| key(&r))
+        .collect();
+    assert_eq!(whole.len(), 8);
+    assert!((1..=3).all(|k| !read_csv(&shard(k).join("runs.csv")).is_empty()));
+    parts.sort();
+    let mut sorted = whole.clone();
+    sorted.sort();
+    assert_eq!(parts, sorted);
+
+    let out = t.join("merged");
+    let (code, err) = merge(&[shard(3), shard(1), shard(2)], &out);
+    assert_eq!(code, Some(0), "{err}");
+    for f in ["runs.csv", "rates.csv", "sweep.json", "scenario.toml"] {
+        assert_eq!(
+            std::fs::read(t.join("whole").join(f)).unwrap(),
+            std::fs::read(out.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+
+    // a missing shard, a shard twice, a shard of another sweep, a folder
+    // that is no shard: refused, nothing written
+    let refused = |dirs: &[PathBuf], says: &str| {
+        let out = t.join("refused");
+        let (code, err) = merge(dirs, &out);
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.contains(says), "{err}");
+        assert!(!out.join("rates.csv").exists());
+    };
+    refused(&[shard(1), shard(2)], "shard(s) 3/3 missing");
+    refused(
+        &[shard(1), shard(2), shard(2), shard(3)],
+        "shard 2/3 is given twice",
+    );
+    let other = t.join("other");
+    sweep(&[sc, "--seeds", "1..5", "--shard", "1/3"], &other);
+    refused(&[other, shard(2), shard(3)], "shards of different sweeps");
+    refused(&[t.join("whole")], "not a shard");
+}

@@ -119,8 +119,29 @@ fn rate_fields(r: &Rates) -> Vec<String> {
 }
 
 /// A CSV file, created (or truncated).
-fn create_csv(p: &Path) -> Result<csv::Writer<std::fs::File>> {
+pub(super) fn create_csv(p: &Path) -> Result<csv::Writer<std::fs::File>> {
     csv::Writer::from_path(p).with_context(|| format!("cannot create {}", p.display()))
+}
+
+/// `rates.csv`: under `head` (the combination column and the axes), each
+/// combination's number, labels and rates.
+pub(super) fn write_rates_csv(
+    p: &Path,
+    mut head: Vec<String>,
+    combinations: &[Vec<String>],
+    rates: &[Rates],
+) -> Result<()> {
+    let mut w = create_csv(p)?;
+    head.extend(RATE_COLUMNS.iter().map(|s| s.to_string()));
+    w.write_record(&head)?;
+    for (c, r) in rates.iter().enumerate() {
+        let mut row = vec![c.to_string()];
+        row.extend(combinations[c].iter().cloned());
+        row.extend(rate_fields(r));
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
 }
 
 impl Sweep {
@@ -161,23 +182,12 @@ impl Sweep {
 
     /// `rates.csv`: the combination, its labels, its rates.
     fn write_rates(&self, p: &Path, rates: &[Rates]) -> Result<()> {
-        let mut w = create_csv(p)?;
-        let mut h = self.head();
-        h.extend(RATE_COLUMNS.iter().map(|s| s.to_string()));
-        w.write_record(&h)?;
-        for (c, r) in rates.iter().enumerate() {
-            let mut row = vec![c.to_string()];
-            row.extend(self.combinations[c].iter().cloned());
-            row.extend(rate_fields(r));
-            w.write_record(&row)?;
-        }
-        w.flush()?;
-        Ok(())
+        write_rates_csv(p, self.head(), &self.combinations, rates)
     }
 
     /// `sweep.json`: the scenario, the axes, the seeds, what was skipped.
     fn definition(&self) -> serde_json::Value {
-        serde_json::json!({
+        let mut def = serde_json::json!({
             "scenario": self.scenario.to_string_lossy(),
             "axes": self.axes.iter().map(|a| serde_json::json!({
                 "name": a.name,
@@ -187,10 +197,19 @@ impl Sweep {
             })).collect::<Vec<_>>(),
             "seeds": self.seeds,
             "combinations": self.combinations.len(),
-            "runs": self.jobs.len(),
+            "runs": self.runs_total,
             "skipped": self.skipped.iter().map(|(c, s, why)| serde_json::json!({
                 "combination": c, "seed": s, "why": why,
             })).collect::<Vec<_>>(),
-        })
+        });
+        if let Some(shard) = self.shard {
+            def["shard"] = serde_json::json!({
+                "k": shard.k,
+                "n": shard.n,
+                "runs": self.jobs.len(),
+                "has_leader": self.has_leader,
+            });
+        }
+        def
     }
 }

@@ -26,8 +26,9 @@
 //! The pieces: [`axis`] (the command line's seeds and `--set` values),
 //! [`edit`] (a value written into the scenario document), [`plan`] (the
 //! checked list of runs), [`rates`] (the success rates of a combination),
-//! [`files`] (`runs.csv`, `rates.csv`, `sweep.json`) and [`table`] (what
-//! the command prints).
+//! [`files`] (`runs.csv`, `rates.csv`, `sweep.json`), [`table`] (what
+//! the command prints) and [`shard`] (a sweep over several machines:
+//! `--shard K/N` and `world sweep merge`).
 
 use crate::engine::World;
 use crate::report::Summary;
@@ -42,13 +43,15 @@ mod edit;
 mod files;
 mod plan;
 mod rates;
+mod shard;
 mod table;
 
 pub use crate::pipeline::run_summary;
 pub use axis::{parse_seeds, parse_set};
 pub use edit::set_key;
 pub use files::{RATE_COLUMNS, RUN_COLUMNS};
-pub use rates::{quantile, Rates};
+pub use rates::{quantile, Rates, RunFacts};
+pub use shard::{merge, merge_cli, parse_shard, MergeArgs, Shard};
 
 /// `world sweep`'s command line.
 #[derive(clap::Args, Debug, Clone)]
@@ -98,6 +101,12 @@ pub struct SweepArgs {
     /// the reason in sweep.json (`skipped`).
     #[arg(long)]
     pub skip_invalid: bool,
+    /// Run only part K of N of the sweep (`K/N`, 1 ≤ K ≤ N): the runs
+    /// whose index in job order is K − 1 modulo N. The N parts hold every
+    /// run once; `world sweep merge <dirs…> --out D` joins their folders
+    /// into what one machine would have written.
+    #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+    pub shard: Option<Shard>,
 }
 
 /// A named bundle of readings (the `--reading` axis).
@@ -168,6 +177,10 @@ pub struct Sweep {
     /// Starts refused with `--skip-invalid`: (combination, seed, why).
     pub skipped: Vec<(usize, Option<u64>, String)>,
     pub has_leader: bool,
+    /// With `--shard`: the part of the jobs kept ([`Sweep::keep_shard`]).
+    pub shard: Option<Shard>,
+    /// The number of runs of the whole sweep (all shards).
+    pub runs_total: usize,
 }
 
 /// One finished run.
@@ -199,13 +212,16 @@ impl Sweep {
 
 /// `world sweep`: returns the exit code (0 done, 2 bad input).
 pub fn cli(args: SweepArgs) -> Result<i32> {
-    let sweep = match Sweep::new(&args) {
+    let mut sweep = match Sweep::new(&args) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("error: {e:#}");
             return Ok(2);
         }
     };
+    if let Some(shard) = args.shard {
+        sweep.keep_shard(shard);
+    }
     if args.threads == Some(0) {
         eprintln!("error: --threads must be at least 1");
         return Ok(2);

@@ -133,6 +133,8 @@ impl Sweep {
             jobs: Vec::new(),
             skipped: Vec::new(),
             has_leader: base_sc.leader.is_some(),
+            shard: None,
+            runs_total: 0,
         };
         sweep
             .jobs
@@ -140,6 +142,7 @@ impl Sweep {
         for c in &combinations {
             sweep.add_combination(&base, c, args)?;
         }
+        sweep.runs_total = sweep.jobs.len();
         Ok(sweep)
     }
 

@@ -45,24 +45,57 @@ fn quartiles(mut xs: Vec<f64>) -> Option<[f64; 3]> {
     Some([quantile(&xs, 0.5), quantile(&xs, 0.25), quantile(&xs, 0.75)])
 }
 
+/// What the rates count of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunFacts {
+    pub completed: bool,
+    pub diverged: bool,
+    pub min_connectivity: f64,
+    pub g0_kept: bool,
+    pub collisions: u64,
+    pub consensus_time: Option<f64>,
+    pub leader_consensus_time: Option<f64>,
+}
+
+impl RunFacts {
+    pub fn of(s: &Summary) -> Self {
+        RunFacts {
+            completed: s.completed,
+            diverged: s.diverged.is_some(),
+            min_connectivity: s.min_connectivity,
+            g0_kept: s.g0_kept,
+            collisions: s.collisions,
+            consensus_time: s.consensus_time,
+            leader_consensus_time: s.leader_consensus_time,
+        }
+    }
+}
+
 impl Rates {
     pub fn of(runs: &[&Summary], has_leader: bool) -> Self {
+        let facts: Vec<RunFacts> = runs.iter().map(|s| RunFacts::of(s)).collect();
+        Self::of_facts(&facts, has_leader)
+    }
+
+    /// The rates of runs known by what they count (the summaries of a
+    /// sweep, or the rows of runs.csv read back: `world sweep merge`).
+    pub fn of_facts(runs: &[RunFacts], has_leader: bool) -> Self {
         let n = runs.len();
-        let frac = |f: &dyn Fn(&Summary) -> bool| {
+        let frac = |f: &dyn Fn(&RunFacts) -> bool| {
             if n == 0 {
                 0.0
             } else {
                 runs.iter().filter(|s| f(s)).count() as f64 / n as f64
             }
         };
-        let done = |s: &Summary| s.completed && s.diverged.is_none();
-        let conn = |s: &Summary| done(s) && s.min_connectivity >= 1.0 - 1e-12;
-        let g0 = |s: &Summary| done(s) && s.g0_kept;
-        let nocol = |s: &Summary| done(s) && s.collisions == 0;
-        let cons = |s: &Summary| done(s) && s.consensus_time.is_some();
-        let lcons = |s: &Summary| done(s) && s.leader_consensus_time.is_some();
+        let done = |s: &RunFacts| s.completed && !s.diverged;
+        let conn = |s: &RunFacts| done(s) && s.min_connectivity >= 1.0 - 1e-12;
+        let g0 = |s: &RunFacts| done(s) && s.g0_kept;
+        let nocol = |s: &RunFacts| done(s) && s.collisions == 0;
+        let cons = |s: &RunFacts| done(s) && s.consensus_time.is_some();
+        let lcons = |s: &RunFacts| done(s) && s.leader_consensus_time.is_some();
         let all =
-            |s: &Summary| conn(s) && g0(s) && nocol(s) && cons(s) && (!has_leader || lcons(s));
+            |s: &RunFacts| conn(s) && g0(s) && nocol(s) && cons(s) && (!has_leader || lcons(s));
         Rates {
             runs: n,
             completed: frac(&done),
@@ -88,7 +121,7 @@ impl Rates {
                 None
             },
             success: frac(&all),
-            diverged: frac(&|s: &Summary| s.diverged.is_some()),
+            diverged: frac(&|s: &RunFacts| s.diverged),
         }
     }
 }

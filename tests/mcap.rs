@@ -3,6 +3,8 @@
 //! and one robots message per logged step, one metrics message per step,
 //! one log message per event — whether written live (`--log-format mcap`,
 //! a multi-process run that loses an agent) or by `world export --mcap`.
+//! And a run logged as `run.mcap` only is exported, plotted and replayed
+//! as its CSV twin is.
 
 use flock_tests::*;
 use serde_json::Value;
@@ -127,6 +129,31 @@ fn a_live_mcap_of_a_multi_process_run_matches_its_files() {
     for want in ["links", "leader", "obstacles"] {
         assert!(ids.contains(&want), "{want} in {ids:?}");
     }
+
+    // the MCAP alone (no trajectory file) exports, and replays with the loss
+    let o = Command::new(&bins().world)
+        .arg("export")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let in_mcap: usize = msgs["/robots"]
+        .iter()
+        .map(|m| m["robots"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(rows(&out.join("trajectory.csv")), in_mcap);
+    std::fs::remove_file(out.join("trajectory.csv")).unwrap();
+    let (_, replay) = replay_of(&out);
+    let frames = replay["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), steps.div_ceil(2));
+    let lost: Vec<u64> = frames.last().unwrap()["robots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["status"] == "lost")
+        .map(|r| r["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(lost, [4], "the replay shows the loss the events tell");
 }
 
 #[test]
@@ -211,4 +238,183 @@ fn export_mcap_refuses_a_folder_that_is_no_run() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(!tmp.path().join("run.mcap").exists());
+}
+
+/// `world run --in-process` of `sc` into `out`, with `args`.
+fn run_in_process(sc: &Path, out: &Path, args: &[&str]) {
+    let o = Command::new(&bins().world)
+        .args(["run", "--in-process", "--quiet"])
+        .arg(sc)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// The body of `GET path` from the server at `addr` (`host:port`).
+fn http_get(addr: &str, path: &str) -> Vec<u8> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+    write!(s, "GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut all = Vec::new();
+    s.read_to_end(&mut all).unwrap();
+    let at = all
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .expect("an HTTP answer");
+    assert!(all.starts_with(b"HTTP/1.1 200"), "{path}");
+    all[at + 4..].to_vec()
+}
+
+/// `world view dir`: its `/info` and `/replay.json`, then a Ctrl-C.
+fn replay_of(dir: &Path) -> (Value, Value) {
+    use std::io::BufRead;
+    let mut procs = Procs::default();
+    let mut c = Command::new(&bins().world);
+    c.arg("view").arg(dir).stderr(std::process::Stdio::piped());
+    procs.spawn("view", &mut c);
+    let err = procs.get("view").stderr.take().expect("stderr");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(err).lines().map_while(Result::ok) {
+            if let Some(i) = line.find("http://") {
+                let url = line[i + 7..].split_whitespace().next().unwrap_or("");
+                let _ = tx.send(url.trim_end_matches('/').to_string());
+            }
+        }
+    });
+    let addr = rx
+        .recv_timeout(Duration::from_secs(120))
+        .expect("world view printed its address");
+    let get = |p: &str| -> Value { serde_json::from_slice(&http_get(&addr, p)).unwrap() };
+    let (info, replay) = (get("/info"), get("/replay.json"));
+    procs.kill("view", libc::SIGINT);
+    let st = procs.wait("view", Duration::from_secs(30));
+    assert_eq!(st.and_then(|s| s.code()), Some(0));
+    (info, replay)
+}
+
+/// The figures `world plot dir` draws, by name, with their SVG.
+fn figures(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    let o = Command::new(&bins().world)
+        .arg("plot")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    std::fs::read_dir(dir.join("figures"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "svg"))
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect()
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, to.join(p.file_name().unwrap())).unwrap();
+    }
+}
+
+/// A run logged as `run.mcap` only (no trajectory file: check) is read by
+/// `world export`, `world plot` and `world view` as the CSV run of the
+/// same scenario is: the same `trajectory.csv` to the byte, the same
+/// figures, the same replayed frames.
+#[test]
+fn an_mcap_only_run_exports_plots_and_replays_as_its_csv_twin() {
+    let tmp = TempDir::new("mcaponly");
+    let sc = with_duration("thesis-ch7.toml", 4.0, tmp.path());
+    let (csv, mcap) = (tmp.path().join("csv"), tmp.path().join("mcap"));
+    run_in_process(&sc, &csv, &[]);
+    run_in_process(&sc, &mcap, &["--log-format", "mcap"]);
+    for f in ["trajectory.csv", "trajectory.bin", "trajectory.zst"] {
+        assert!(!mcap.join(f).exists(), "an MCAP run writes no {f}");
+    }
+    // each command on a fresh copy of the MCAP-only folder
+    let [to_export, to_plot, to_view] =
+        ["export", "plot", "view"].map(|n| tmp.path().join(format!("mcap-{n}")));
+    for d in [&to_export, &to_plot, &to_view] {
+        copy_dir(&mcap, d);
+    }
+
+    let o = Command::new(&bins().world)
+        .arg("export")
+        .arg(&to_export)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let want = std::fs::read(csv.join("trajectory.csv")).unwrap();
+    let got = std::fs::read(to_export.join("trajectory.csv")).unwrap();
+    assert_eq!(rows(&csv.join("trajectory.csv")), 401 * 10);
+    assert!(
+        got == want,
+        "world export of run.mcap gives the CSV run's bytes"
+    );
+
+    let (a, b) = (figures(&csv), figures(&to_plot));
+    assert!(a.len() >= 4, "{:?}", a.keys());
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (name, svg) in &a {
+        assert!(*svg == b[name], "{name} differs");
+    }
+
+    let (info_a, replay_a) = replay_of(&csv);
+    let (info_b, replay_b) = replay_of(&to_view);
+    assert_eq!(info_a, info_b);
+    assert_eq!(replay_a["frames"].as_array().map(Vec::len), Some(401));
+    assert!(replay_a == replay_b, "the replays serve the same frames");
+}
+
+/// A killed run's MCAP (no summary section) gives its whole steps and
+/// exit 4, naming the file; one that is no MCAP is refused with exit 2.
+#[test]
+fn a_cut_short_mcap_exports_its_whole_steps_with_exit_4() {
+    let tmp = TempDir::new("mcapcut");
+    let sc = with_duration("thesis-ch7.toml", 4.0, tmp.path());
+    let full = tmp.path().join("full");
+    run_in_process(&sc, &full, &["--log-format", "mcap", "--log-every", "2"]);
+    let export = |dir: &Path| {
+        let o = Command::new(&bins().world)
+            .arg("export")
+            .arg(dir)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    assert_eq!(export(&full).0, Some(0));
+    let every_step = rows(&full.join("trajectory.csv"));
+    assert_eq!(every_step, 201 * 10, "every other step of 401");
+
+    let cut = tmp.path().join("cut");
+    copy_dir(&full, &cut);
+    std::fs::remove_file(cut.join("trajectory.csv")).unwrap();
+    let bytes = std::fs::read(full.join("run.mcap")).unwrap();
+    std::fs::write(cut.join("run.mcap"), &bytes[..bytes.len() / 2]).unwrap();
+    let (code, err) = export(&cut);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(
+        err.contains("run.mcap") && err.contains("of the 201"),
+        "{err}"
+    );
+    let kept = rows(&cut.join("trajectory.csv"));
+    assert!(kept > 0 && kept < every_step && kept % 10 == 0, "{kept}");
+    // what it kept is the start of the whole export, row for row
+    let whole = std::fs::read_to_string(full.join("trajectory.csv")).unwrap();
+    let part = std::fs::read_to_string(cut.join("trajectory.csv")).unwrap();
+    assert!(whole.starts_with(&part));
+
+    std::fs::write(cut.join("run.mcap"), b"not an mcap").unwrap();
+    let (code, err) = export(&cut);
+    assert_eq!(code, Some(2), "{err}");
 }

@@ -202,12 +202,8 @@ fn real_main(cli: Cli) -> Result<i32> {
                 println!("wrote {} ({} steps)", x.path.display(), x.steps);
                 Ok(match x.shortfall() {
                     Some(m) => {
-                        let log = if dir.join(output::compact::COMPACT_FILE).exists() {
-                            output::compact::COMPACT_FILE
-                        } else {
-                            "trajectory.bin"
-                        };
-                        eprintln!("error: {}: {m}", dir.join(log).display());
+                        let log = output::trajectory_log(&dir);
+                        eprintln!("error: {}: {m}", log.display());
                         exit::INCOMPLETE
                     }
                     None => exit::OK,

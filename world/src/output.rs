@@ -51,7 +51,7 @@ pub mod space;
 mod summary;
 
 pub use block::{csv_out, csv_out_headed, BlockFile, CsvOut, WriteError, WriteGroup, COMMIT_EVERY};
-pub use export::{export_csv, ExportError, Exported};
+pub use export::{export_csv, trajectory_log, ExportError, Exported};
 
 /// Format of the trajectory log.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Default)]
@@ -246,7 +246,7 @@ impl RunOutput {
                 Trajectory::Compact(Box::new(c))
             }
             TrajectoryFormat::Mcap => {
-                Trajectory::Mcap(Some(Box::new(mcap_out::McapRun::create(dir, sc)?)))
+                Trajectory::Mcap(Some(Box::new(mcap_out::McapRun::create(dir, sc, every)?)))
             }
         };
         let leader = match sc.leader {

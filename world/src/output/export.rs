@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
     /// Bad input: no log, or not one.
-    #[error("cannot open {}: {err}; give the output folder of a run made with --log-format bincode or compact", path.display())]
+    #[error("cannot open {}: {err}; give the output folder of a run made with --log-format bincode, compact or mcap", path.display())]
     NoLog { path: PathBuf, err: io::Error },
     #[error("{} has no valid header: it is not a trajectory log", .0.display())]
     BadHeader(PathBuf),
@@ -69,12 +69,31 @@ impl Exported {
     }
 }
 
-/// Turns the run's binary log into `trajectory.csv`: `trajectory.zst`
-/// (f32 values) when there is one, else `trajectory.bin` (the same bytes a
-/// CSV run writes); whole steps only.
+/// The log a run wrote in place of `trajectory.csv`: `trajectory.zst`,
+/// `trajectory.bin` or `run.mcap`, the first there is (`trajectory.bin`
+/// when none is).
+pub fn trajectory_log(dir: &Path) -> PathBuf {
+    [
+        super::compact::COMPACT_FILE,
+        "trajectory.bin",
+        super::mcap_out::MCAP_FILE,
+    ]
+    .iter()
+    .map(|f| dir.join(f))
+    .find(|p| p.exists())
+    .unwrap_or_else(|| dir.join("trajectory.bin"))
+}
+
+/// Turns the run's log into `trajectory.csv`: `trajectory.zst` (f32
+/// values) when there is one, else `trajectory.bin` or `run.mcap` (the
+/// same bytes a CSV run writes); whole steps only.
 pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
-    if dir.join(super::compact::COMPACT_FILE).exists() {
+    let log = trajectory_log(dir);
+    if log.ends_with(super::compact::COMPACT_FILE) {
         return super::compact::export(dir);
+    }
+    if log.ends_with(super::mcap_out::MCAP_FILE) {
+        return super::mcap_out::read::export_csv(dir);
     }
     let bin = dir.join("trajectory.bin");
     let f = File::open(&bin).map_err(|err| ExportError::NoLog {

@@ -64,8 +64,9 @@ pub struct Recorded {
 
 impl Recorded {
     /// Reads the run in `dir`, keeping every `stride`-th logged step as a
-    /// frame (1: all). A run logged as `trajectory.bin` or `.zst` is first
-    /// exported to `trajectory.csv` (as `world export` does).
+    /// frame (1: all). A run logged as `trajectory.bin`, `.zst` or
+    /// `run.mcap` only is first exported to `trajectory.csv` (as `world
+    /// export` does).
     pub fn load(dir: &Path, stride: usize) -> Result<Self, RecordedError> {
         let sc_path = dir.join("scenario.toml");
         if !dir.join("summary.json").exists() {

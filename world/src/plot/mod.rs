@@ -314,18 +314,14 @@ fn load(dir: &Path, opts: &PlotOptions) -> Result<Run, PlotError> {
     })
 }
 
-/// The path of the run's `trajectory.csv`; when only a compact or bincode
-/// log exists, exports it first (if `opts.export_bin`, else an error).
+/// The path of the run's `trajectory.csv`; when only a compact, bincode or
+/// MCAP log exists, exports it first (if `opts.export_bin`, else an error).
 fn trajectory_csv(dir: &Path, opts: &PlotOptions) -> Result<PathBuf, PlotError> {
     let traj_path = dir.join("trajectory.csv");
     if traj_path.exists() {
         return Ok(traj_path);
     }
-    let bin = [crate::output::compact::COMPACT_FILE, "trajectory.bin"]
-        .iter()
-        .map(|f| dir.join(f))
-        .find(|p| p.exists())
-        .unwrap_or_else(|| dir.join("trajectory.bin"));
+    let bin = crate::output::trajectory_log(dir);
     if !bin.exists() {
         return Err(PlotError::Missing {
             path: traj_path,

@@ -22,7 +22,10 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
+pub mod read;
 pub mod scene;
+
+pub use read::RunPlan;
 
 /// The file a run's MCAP goes to.
 pub const MCAP_FILE: &str = "run.mcap";
@@ -71,8 +74,10 @@ pub struct McapLog {
 }
 
 impl McapLog {
-    /// Creates `path` with the four channels.
-    pub fn create(path: &Path, scenario: &Scenario) -> Result<Self, McapError> {
+    /// Creates `path` with the four channels and the run's [`RunPlan`] as
+    /// a metadata record (what `world export` needs to write
+    /// `trajectory.csv` from the MCAP alone).
+    pub fn create(path: &Path, scenario: &Scenario, plan: &RunPlan) -> Result<Self, McapError> {
         let file = File::create(path).map_err(|source| McapError::Create {
             path: path.to_owned(),
             source,
@@ -98,6 +103,7 @@ impl McapLog {
                 .add_channel(s, topic, "json", &BTreeMap::new())
                 .map_err(err)?;
         }
+        w.write_metadata(&plan.metadata()).map_err(err)?;
         Ok(McapLog {
             w,
             path: path.to_owned(),
@@ -190,9 +196,11 @@ pub struct McapRun {
 }
 
 impl McapRun {
-    pub fn create(dir: &Path, scenario: &Scenario) -> Result<Self, McapError> {
+    /// `every`: `--log-every`.
+    pub fn create(dir: &Path, scenario: &Scenario, every: u64) -> Result<Self, McapError> {
+        let plan = RunPlan::of(scenario, every);
         Ok(McapRun {
-            log: McapLog::create(&dir.join(MCAP_FILE), scenario)?,
+            log: McapLog::create(&dir.join(MCAP_FILE), scenario, &plan)?,
             book: StatusBook::default(),
         })
     }
@@ -240,7 +248,12 @@ pub struct McapExported {
 pub fn export_mcap(dir: &Path) -> Result<McapExported, McapError> {
     let r = Recorded::load(dir, 1)?;
     let path = dir.join(MCAP_FILE);
-    let mut log = McapLog::create(&path, &r.scenario)?;
+    // the run's --log-every, as its log shows it
+    let every = match r.frames.as_slice() {
+        [a, b, ..] => b.k.saturating_sub(a.k).max(1),
+        _ => 1,
+    };
+    let mut log = McapLog::create(&path, &r.scenario, &RunPlan::of(&r.scenario, every))?;
     // in time order: a step's events, its metrics, then its frame
     let mut events = r.events.iter().peekable();
     let mut frames = r.frames.iter().peekable();

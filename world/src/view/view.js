@@ -12,8 +12,37 @@ const S = {
   status: 'connecting', view: null, received: 0,
 };
 
+// what the page costs, for the benchmark (scripts/view-bench.sh page):
+// scene draws and their time, messages of the live stream and their
+// parse time, and the browser's frames (requestAnimationFrame callbacks)
+const STATS = { since: performance.now(), draws: 0, drawMs: [], messages: 0, bytes: 0, parseMs: [], frames: 0 };
+const KEEP = 500;           // times kept per figure
+function timed(list, t0) {
+  list.push(performance.now() - t0);
+  if (list.length > KEEP) list.shift();
+}
+function countFrames() { STATS.frames += 1; requestAnimationFrame(countFrames); }
+requestAnimationFrame(countFrames);
+function summarise(list) {
+  const a = list.slice().sort((x, y) => x - y), n = a.length;
+  const q = (p) => (n ? a[Math.min(n - 1, Math.floor(p * n))] : null);
+  return { n, mean: n ? a.reduce((x, y) => x + y, 0) / n : null, p50: q(0.5), p95: q(0.95), max: n ? a[n - 1] : null };
+}
+
 // what the page shows, for a person's tools and for the browser test
 window.flockView = {
+  stats: () => {
+    const s = (performance.now() - STATS.since) / 1000;
+    return {
+      seconds: s, draws: STATS.draws, messages: STATS.messages, bytes: STATS.bytes, frames: STATS.frames,
+      draws_per_s: STATS.draws / s, messages_per_s: STATS.messages / s, frames_per_s: STATS.frames / s,
+      draw_ms: summarise(STATS.drawMs), parse_ms: summarise(STATS.parseMs),
+      robots: S.frame ? S.frame.robots.length : 0, links: S.frame ? S.frame.links.length : 0,
+    };
+  },
+  resetStats: () => {
+    Object.assign(STATS, { since: performance.now(), draws: 0, drawMs: [], messages: 0, bytes: 0, parseMs: [], frames: 0 });
+  },
   colours: COLOURS,
   state: () => ({
     status: S.status, mode: S.info && S.info.mode, received: S.received,
@@ -86,6 +115,13 @@ function drawRobot(g, T, r, rad) {
 }
 
 function draw() {
+  const t0 = performance.now();
+  drawScene();
+  STATS.draws += 1;
+  timed(STATS.drawMs, t0);
+}
+
+function drawScene() {
   const c = $('scene'), g = c.getContext('2d');
   fitCanvas(c);
   g.clearRect(0, 0, c.width, c.height);
@@ -255,7 +291,14 @@ function showEvents(t) {
 
 function live() {
   const es = new EventSource('/live');
-  es.onmessage = (m) => liveFrame(JSON.parse(m.data));
+  es.onmessage = (m) => {
+    const t0 = performance.now();
+    const f = JSON.parse(m.data);
+    STATS.messages += 1;
+    STATS.bytes += m.data.length;
+    timed(STATS.parseMs, t0);
+    liveFrame(f);
+  };
   es.addEventListener('end', () => { setStatus('run over'); es.close(); });
   es.onerror = () => { if (S.status !== 'run over') setStatus('disconnected (the run is over, or the world stopped)', true); };
 }

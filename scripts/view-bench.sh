@@ -1,30 +1,45 @@
 #!/usr/bin/env bash
-# The cost of the live view to a realtime flock: N agents (default 100) for
-# S seconds (default 10), R times (default 2) each without and with --view,
-# in turn: without --view; with it and a client of the live stream that
-# never reads (a stalled browser); with it, that client, and a headless
-# Chromium drawing the page on the same 2 cores. Prints the deadline-miss
-# rates side by side.
+# The cost of the live view, three ways:
 #
 #   scripts/view-bench.sh [N] [S] [R]
+#       a realtime flock of N agents (default 100) for S seconds (10), R
+#       rounds (2) of three runs: without --view; with it and a client of
+#       the live stream that never reads (a stalled browser); with it, that
+#       client and a headless Chromium drawing the page on the same cores.
+#   scripts/view-bench.sh pairs [N] [S] [P]
+#       P rounds (default 3) of four realtime runs of N agents (100) for S
+#       seconds (15), in turn: A without --view, B with --view and a headless
+#       Chromium drawing the page, A again, C with --view and a client that
+#       never reads. Prints each run's deadline-miss rate (its own
+#       summary.json), the pair differences B − A and C − A, their medians,
+#       and for C that the run completed every step on time.
+#   scripts/view-bench.sh page [N] [S] [R]
+#       the page itself at N robots (default 1000): an in-process run of a
+#       generated N-robot lattice with --view, opened in headless Chromium
+#       through the DevTools protocol (scripts/view_page_bench.py); after a
+#       warm-up, S seconds (20) of what the page reports (flockView.stats()):
+#       scene draws per second and their time, messages received per second,
+#       the browser's frames per second, the renderer's main-thread busy
+#       share. R rounds (1). WORLD=<binary> measures another build's page.
 #
 # Environment: FLOCK_PROFILE=release (default) or debug; VIEW_PORT (18765).
 set -uo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-N="${1:-100}" S="${2:-10}" R="${3:-2}"
+MODE=rounds
+case "${1:-}" in pairs|page) MODE="$1"; shift ;; esac
 PORT="${VIEW_PORT:-18765}"
 BIN="$ROOT/target/${FLOCK_PROFILE:-release}"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/view-bench-XXXXXX")"
-CHROME_PID=""
+CHROME_PID="" WORLD_PID=""
 cleanup() {
     [ -n "$CHROME_PID" ] && kill "$CHROME_PID" 2>/dev/null
+    [ -n "$WORLD_PID" ] && kill -INT "$WORLD_PID" 2>/dev/null && wait "$WORLD_PID" 2>/dev/null
     rm -rf "$WORK"
 }
 trap cleanup EXIT
 
 case "${FLOCK_PROFILE:-release}" in release) FLAGS=(--release) ;; *) FLAGS=() ;; esac
 (cd "$ROOT" && cargo build -q "${FLAGS[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || exit 1
-"$BIN/world" generate --n "$N" --duration "$S" --out "$WORK/flock.toml" >/dev/null || exit 1
 
 # the rate of one run: deadline_miss_rate of its summary, in percent
 rate() {
@@ -43,22 +58,24 @@ stalled_client() {
     done
 }
 
-run_one() { # <out> <browser: yes/no> [world options]
-    local out="$1" browser="$2"
-    shift 2
-    if [ $# -gt 0 ]; then
+# one realtime run into <out>; <client>: none, stalled, browser (Chromium
+# and a stalled client), chromium (Chromium only); with a client, --view
+run_one() { # <out> <client>
+    local out="$1" client="$2" stall="" view=()
+    [ "$client" != none ] && view=(--view "127.0.0.1:$PORT")
+    if [ "$client" = stalled ] || [ "$client" = browser ]; then
         stalled_client &
-        local stall=$!
+        stall=$!
     fi
-    if [ "$browser" = yes ]; then
+    if [ "$client" = browser ] || [ "$client" = chromium ]; then
         (sleep 3; exec chromium --headless=new --no-sandbox --disable-gpu --disable-dev-shm-usage \
             --no-first-run --user-data-dir="$WORK/chromium" --remote-debugging-port=0 \
             "http://127.0.0.1:$PORT/" >/dev/null 2>&1) &
         CHROME_PID=$!
     fi
     FLOCK_PROFILE="${FLOCK_PROFILE:-release}" "$ROOT/scripts/spawn.sh" "$WORK/flock.toml" \
-        --mode realtime --out "$out" --run "vb-$$" -- --quiet "$@" >/dev/null 2>"$out.log"
-    [ $# -gt 0 ] && { kill "$stall" 2>/dev/null; wait "$stall" 2>/dev/null; }
+        --mode realtime --out "$out" --run "vb-$$" -- --quiet "${view[@]}" >/dev/null 2>"$out.log"
+    [ -n "$stall" ] && { kill "$stall" 2>/dev/null; wait "$stall" 2>/dev/null; }
     if [ -n "$CHROME_PID" ]; then
         kill "$CHROME_PID" 2>/dev/null
         wait "$CHROME_PID" 2>/dev/null
@@ -67,13 +84,85 @@ run_one() { # <out> <browser: yes/no> [world options]
     printf '%s\n' "$(rate "$out")"
 }
 
-echo "realtime flock of $N agents, $S s, $(nproc) cores; deadline-miss rate (% of agent-steps)"
-echo
-echo "| round | without --view | --view, a stalled client | --view, Chromium on this machine + a stalled client |"
-echo "|---:|---:|---:|---:|"
-for r in $(seq "$R"); do
-    a=$(run_one "$WORK/plain-$r" no)
-    b=$(run_one "$WORK/stall-$r" no --view "127.0.0.1:$PORT")
-    c=$(run_one "$WORK/view-$r" yes --view "127.0.0.1:$PORT")
-    echo "| $r | $a % | $b % | $c % |"
-done
+rounds() {
+    N="${1:-100}" S="${2:-10}" R="${3:-2}"
+    "$BIN/world" generate --n "$N" --duration "$S" --out "$WORK/flock.toml" >/dev/null || exit 1
+    echo "realtime flock of $N agents, $S s, $(nproc) cores; deadline-miss rate (% of agent-steps)"
+    echo
+    echo "| round | without --view | --view, a stalled client | --view, Chromium on this machine + a stalled client |"
+    echo "|---:|---:|---:|---:|"
+    for r in $(seq "$R"); do
+        a=$(run_one "$WORK/plain-$r" none)
+        b=$(run_one "$WORK/stall-$r" stalled)
+        c=$(run_one "$WORK/view-$r" browser)
+        echo "| $r | $a % | $b % | $c % |"
+    done
+}
+
+pairs() {
+    N="${1:-100}" S="${2:-15}" P="${3:-3}"
+    "$BIN/world" generate --n "$N" --duration "$S" --out "$WORK/flock.toml" >/dev/null || exit 1
+    echo "realtime flock of $N agents (generated lattice), $S s per run, $(nproc) cores, load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
+    echo "deadline-miss rate (% of agent-steps, each run's summary.json); A without --view, B --view + headless Chromium, C --view + a client that never reads"
+    echo
+    echo "| round | A | B (browser) | B − A | A' | C (stalled) | C − A' | C completed, steps, wall s |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---|"
+    local all=()
+    for r in $(seq "$P"); do
+        a=$(run_one "$WORK/a-$r" none)
+        b=$(run_one "$WORK/b-$r" chromium)
+        a2=$(run_one "$WORK/a2-$r" none)
+        c=$(run_one "$WORK/c-$r" stalled)
+        cs=$(python3 -c "import json,sys; s=json.load(open(sys.argv[1])); print('%s, %s, %.1f' % (s['completed'], s['steps_logged'], s['wall_seconds']))" "$WORK/c-$r/summary.json")
+        all+=("$a $b $a2 $c")
+        python3 -c "import sys; a,b,a2,c=map(float,sys.argv[1:5]); print('| %s | %.3f %% | %.3f %% | %+.3f | %.3f %% | %.3f %% | %+.3f | %s |' % (sys.argv[5],a,b,b-a,a2,c,c-a2,sys.argv[6]))" $a $b $a2 $c "$r" "$cs"
+    done
+    python3 - "${all[@]}" <<'EOF'
+import statistics as st, sys
+rows = [list(map(float, x.split())) for x in sys.argv[1:]]
+a = [r[0] for r in rows] + [r[2] for r in rows]
+b = [r[1] for r in rows]
+c = [r[3] for r in rows]
+db = [r[1] - r[0] for r in rows]
+dc = [r[3] - r[2] for r in rows]
+print()
+print("medians: A %.3f %%, B %.3f %%, C %.3f %%; pair differences B − A: median %+.3f (%s), C − A': median %+.3f (%s) percentage points"
+      % (st.median(a), st.median(b), st.median(c), st.median(db), ", ".join("%+.3f" % d for d in db),
+         st.median(dc), ", ".join("%+.3f" % d for d in dc)))
+EOF
+}
+
+page() {
+    N="${1:-1000}" S="${2:-20}" R="${3:-1}"
+    local world="${WORLD:-$BIN/world}"
+    # long enough for the measurement at any speed: stopped once measured
+    "$BIN/world" generate --n "$N" --duration 5000 --out "$WORK/page.toml" >/dev/null || exit 1
+    echo "the live view of an in-process $N-robot lattice in headless Chromium (1280×800), $S s measured after 3 s, $(nproc) cores, load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
+    echo
+    echo "| round | messages/s | kB per message | scene draws/s | draw ms mean / p95 / max | browser frames/s | main thread busy | responsive |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---|"
+    for r in $(seq "$R"); do
+        "$world" run --in-process "$WORK/page.toml" --out "$WORK/page-$r" --log-format compact \
+            --log-every 1000 --quiet --view "127.0.0.1:$PORT" 2>"$WORK/page-$r.log" &
+        WORLD_PID=$!
+        json=$(python3 "$ROOT/scripts/view_page_bench.py" "http://127.0.0.1:$PORT/" --seconds "$S" \
+            --profile "$WORK/chromium-page" --min-robots "$N") || { echo "the page benchmark failed" >&2; exit 1; }
+        kill -INT "$WORLD_PID" 2>/dev/null
+        wait "$WORLD_PID" 2>/dev/null
+        WORLD_PID=""
+        python3 - "$r" "$json" <<'EOF'
+import json, sys
+s = json.loads(sys.argv[2])
+d = s["draw_ms"]
+ok = s["frames_per_s"] >= 20 and d["p95"] < 30 and s["draws_per_s"] >= 0.9 * s["messages_per_s"]
+print("| %s | %.1f | %.0f | %.1f | %.1f / %.1f / %.1f | %.1f | %.0f %% | %s |" % (
+    sys.argv[1], s["messages_per_s"], s["bytes"] / max(1, s["messages"]) / 1000, s["draws_per_s"],
+    d["mean"], d["p95"], d["max"], s["frames_per_s"], 100 * s["main_thread_busy"],
+    "yes" if ok else "no"))
+EOF
+    done
+    echo
+    echo "responsive: ≥ 20 browser frames/s, scene draw p95 < 30 ms, and a draw for (nearly) every message"
+}
+
+"$MODE" "$@"

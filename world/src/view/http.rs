@@ -3,7 +3,9 @@
 //! closes its connection). `/live` streams the latest frame as server-sent
 //! events; a client that stops reading is dropped after [`WRITE_TIMEOUT`],
 //! and nothing it does reaches the world's loop, which only replaces the
-//! frame in the [`Hub`].
+//! frame in the [`Hub`]. The server's threads run at nice 19: the frames
+//! are encoded (JSON, per client) off the world's thread, and yield the CPU
+//! to it and to the agents.
 
 use super::ViewError;
 use crate::scene::Frame;
@@ -105,7 +107,22 @@ impl Drop for Server {
     }
 }
 
+/// Lowers the calling thread to nice 19, and so every thread it starts (a
+/// new thread inherits its creator's nice value): encoding the frames as
+/// JSON and writing them to the browsers runs when the world's loop and
+/// the agents do not need the CPU. Best effort: if it fails, the thread
+/// runs as before.
+fn lowest_priority() {
+    // SAFETY: gettid and setpriority on this thread only (Linux: a tid
+    // names one thread for PRIO_PROCESS).
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 19);
+    }
+}
+
 fn accept(listener: TcpListener, hub: Arc<Hub>, content: Arc<Content>) {
+    lowest_priority();
     for stream in listener.incoming() {
         if hub.stop.load(Ordering::Relaxed) {
             return;

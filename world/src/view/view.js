@@ -3,7 +3,9 @@
 'use strict';
 
 const COLOURS = { active: '#2878b5', lost: '#e31a1c', rejoined: '#33a02c', removed: '#999999' };
-const TRAIL = 150;          // positions kept per robot
+const TRAIL = 150;          // positions kept per robot (fewer in big flocks:
+const TRAIL_POINTS = 30000; // at most this many trail points in all)
+const HISTORY = 4000;       // samples kept for the plots (then every other one)
 const $ = (id) => document.getElementById(id);
 
 const S = {
@@ -103,15 +105,41 @@ function drawGrid(g, c, T) {
   g.fillText(step + ' m grid', 8, c.height - 8);
 }
 
-function drawRobot(g, T, r, rad) {
-  const x = T.X(r.x), y = T.Y(r.y);
-  g.fillStyle = COLOURS[r.status] || COLOURS.active;
-  g.beginPath(); g.arc(x, y, rad, 0, 2 * Math.PI); g.fill();
+// the trail points kept per robot: TRAIL, fewer when the flock is big
+function trailLength(n) {
+  return Math.max(8, Math.min(TRAIL, Math.floor(TRAIL_POINTS / Math.max(1, n))));
+}
+
+// one scene draw per browser frame at most, however many frames came
+function requestDraw() {
+  if (S.drawPending) return;
+  S.drawPending = true;
+  requestAnimationFrame(() => { S.drawPending = false; draw(); });
+}
+
+// every robot: one path of bodies per status colour (the lost ones last,
+// on top of any other), then one path of all the headings
+function drawRobots(g, T, robots, rad) {
+  const drawn = [];
+  ['active', 'rejoined', 'removed', 'lost'].forEach((status) => {
+    const colour = COLOURS[status];
+    g.fillStyle = colour; g.beginPath();
+    robots.forEach((r) => {
+      if ((COLOURS[r.status] ? r.status : 'active') !== status) return;
+      const x = T.X(r.x), y = T.Y(r.y);
+      g.moveTo(x + rad, y); g.arc(x, y, rad, 0, 2 * Math.PI);
+      drawn.push({ id: r.id, status: r.status, x: r.x, y: r.y, cx: x, cy: y, colour });
+    });
+    g.fill();
+  });
   g.strokeStyle = '#111'; g.lineWidth = Math.max(1, rad / 4); g.beginPath();
-  g.moveTo(x + 0.5 * rad * Math.cos(r.theta), y - 0.5 * rad * Math.sin(r.theta));
-  g.lineTo(x + 1.8 * rad * Math.cos(r.theta), y - 1.8 * rad * Math.sin(r.theta));
+  robots.forEach((r) => {
+    const x = T.X(r.x), y = T.Y(r.y), c = Math.cos(r.theta), s = Math.sin(r.theta);
+    g.moveTo(x + 0.5 * rad * c, y - 0.5 * rad * s);
+    g.lineTo(x + 1.8 * rad * c, y - 1.8 * rad * s);
+  });
   g.stroke();
-  return { id: r.id, status: r.status, x: r.x, y: r.y, cx: x, cy: y, colour: g.fillStyle };
+  return drawn;
 }
 
 function draw() {
@@ -132,19 +160,22 @@ function drawScene() {
   drawGrid(g, c, T);
   const at = new Map(f.robots.map((r) => [r.id, r]));
   if ($('discs').checked || S.hover !== null) {
-    g.strokeStyle = '#2878b533'; g.fillStyle = '#2878b50d';
+    g.strokeStyle = '#2878b533'; g.fillStyle = '#2878b50d'; g.beginPath();
+    const R = info.r_s * T.s;
     f.robots.filter((r) => $('discs').checked || r.id === S.hover).forEach((r) => {
-      g.beginPath(); g.arc(T.X(r.x), T.Y(r.y), info.r_s * T.s, 0, 2 * Math.PI); g.fill(); g.stroke();
+      g.moveTo(T.X(r.x) + R, T.Y(r.y)); g.arc(T.X(r.x), T.Y(r.y), R, 0, 2 * Math.PI);
     });
+    g.fill(); g.stroke();
   }
   if ($('trails').checked) {
-    g.lineWidth = 1;
-    S.trails.forEach((pts, id) => {
+    // every trail in one path
+    g.lineWidth = 1; g.strokeStyle = '#8888'; g.beginPath();
+    S.trails.forEach((pts) => {
       if (pts.length < 2) return;
-      g.strokeStyle = '#8888'; g.beginPath();
-      pts.forEach((p, i) => (i ? g.lineTo(T.X(p[0]), T.Y(p[1])) : g.moveTo(T.X(p[0]), T.Y(p[1]))));
-      g.stroke();
+      g.moveTo(T.X(pts[0][0]), T.Y(pts[0][1]));
+      for (let i = 1; i < pts.length; i++) g.lineTo(T.X(pts[i][0]), T.Y(pts[i][1]));
     });
+    g.stroke();
   }
   info.obstacles.forEach(([x, y, r]) => {
     g.fillStyle = '#555'; g.beginPath(); g.arc(T.X(x), T.Y(y), r * T.s, 0, 2 * Math.PI); g.fill();
@@ -157,8 +188,9 @@ function drawScene() {
     });
     g.stroke();
   }
-  g.fillStyle = '#9467bd';
-  f.betas.forEach(([x, y]) => { g.beginPath(); g.arc(T.X(x), T.Y(y), 3, 0, 2 * Math.PI); g.fill(); });
+  g.fillStyle = '#9467bd'; g.beginPath();
+  f.betas.forEach(([x, y]) => { g.moveTo(T.X(x) + 3, T.Y(y)); g.arc(T.X(x), T.Y(y), 3, 0, 2 * Math.PI); });
+  g.fill();
   if (f.leader) {
     const [x, y, th] = f.leader;
     g.fillStyle = '#ff8000'; g.beginPath();
@@ -167,13 +199,10 @@ function drawScene() {
     g.lineTo(T.X(x) + rad * Math.cos(th - 2.4), T.Y(y) - rad * Math.sin(th - 2.4));
     g.fill();
   }
-  S.gone.forEach((r) => {
-    g.strokeStyle = COLOURS.removed; g.lineWidth = 2; g.beginPath();
-    g.arc(T.X(r.x), T.Y(r.y), rad, 0, 2 * Math.PI); g.stroke();
-  });
-  // the lost ones last: on top of any other
-  const order = f.robots.filter((r) => r.status !== 'lost').concat(f.robots.filter((r) => r.status === 'lost'));
-  S.drawn = order.map((r) => drawRobot(g, T, r, rad));
+  g.strokeStyle = COLOURS.removed; g.lineWidth = 2; g.beginPath();
+  S.gone.forEach((r) => { g.moveTo(T.X(r.x) + rad, T.Y(r.y)); g.arc(T.X(r.x), T.Y(r.y), rad, 0, 2 * Math.PI); });
+  g.stroke();
+  S.drawn = drawRobots(g, T, f.robots, rad);
   drawPlots();
 }
 
@@ -233,44 +262,62 @@ function show(f) {
   const lost = f.robots.filter((r) => r.status === 'lost').length;
   $('clock').textContent = 't = ' + f.t.toFixed(2) + ' s' + (S.info ? ' of ' + S.info.duration.toFixed(1) + ' s' : '');
   $('counts').textContent = f.robots.length + ' robots, ' + f.links.length + ' links' + (lost ? ', ' + lost + ' lost' : '');
-  draw();
+  requestDraw();
+}
+
+// the trails and the removed robots one frame on, from `prev` to `f`
+function advance(prev, f) {
+  if (prev) {
+    const here = new Set(f.robots.map((r) => r.id));
+    prev.robots.forEach((r) => { if (!here.has(r.id)) S.gone.set(r.id, r); });
+  }
+  const keep = trailLength(f.robots.length);
+  f.robots.forEach((r) => {
+    let t = S.trails.get(r.id);
+    if (!t) { t = []; S.trails.set(r.id, t); }
+    t.push([r.x, r.y]);
+    if (t.length > keep) t.splice(0, t.length - keep);
+  });
 }
 
 function liveFrame(f) {
   S.received += 1;
   S.hist.push(sample(f));
-  const here = new Set(f.robots.map((r) => r.id));
-  if (S.frame) S.frame.robots.filter((r) => !here.has(r.id)).forEach((r) => S.gone.set(r.id, r));
-  f.robots.forEach((r) => {
-    const t = S.trails.get(r.id) || [];
-    t.push([r.x, r.y]);
-    if (t.length > TRAIL) t.shift();
-    S.trails.set(r.id, t);
-  });
-  setStatus('live');
+  // a long run: the plots keep every other sample
+  if (S.hist.length > HISTORY) S.hist = S.hist.filter((_, i) => i % 2 === 0 || i === S.hist.length - 1);
+  advance(S.frame, f);
+  if (S.status !== 'live') setStatus('live');
   show(f);
 }
 
-function showIndex(i) {
+// frame i of the replay; `playing`: reached by playing on from the one
+// shown (the trails grow by the frames passed), else a jump (the slider, a
+// seek: the trails are rebuilt and the view is put on the flock at once)
+function showIndex(i, playing) {
   const fs = S.frames;
   const to = Math.max(0, Math.min(fs.length - 1, i));
-  // a jump (the slider, a seek) puts the view on the flock at once
-  if (Math.abs(to - S.idx) > 1) S.view = null;
+  const f = fs[to];
+  const on = to - S.idx;
+  if (playing && S.trails.size && on >= 0 && on <= trailLength(f.robots.length)) {
+    for (let j = S.idx + 1; j <= to; j++) advance(fs[j - 1], fs[j]);
+  } else {
+    if (Math.abs(on) > 1) S.view = null;
+    S.trails = new Map();
+    S.gone = new Map();
+    const keep = trailLength(f.robots.length);
+    for (let j = Math.max(0, to - keep + 1); j <= to; j++) {
+      fs[j].robots.forEach((r) => {
+        const t = S.trails.get(r.id) || [];
+        t.push([r.x, r.y]);
+        S.trails.set(r.id, t);
+      });
+    }
+    const here = new Set(f.robots.map((r) => r.id));
+    for (let j = 0; j < to; j++) fs[j].robots.forEach((r) => { if (!here.has(r.id)) S.gone.set(r.id, r); });
+  }
   S.idx = to;
-  const f = fs[S.idx];
   S.simT = f.t;
   $('seek').value = S.idx;
-  S.trails = new Map();
-  S.gone = new Map();
-  for (let j = Math.max(0, S.idx - TRAIL); j <= S.idx; j++) {
-    fs[j].robots.forEach((r) => {
-      const t = S.trails.get(r.id) || [];
-      t.push([r.x, r.y]);
-      S.trails.set(r.id, t);
-    });
-  }
-  const here = new Set(f.robots.map((r) => r.id));
-  for (let j = 0; j < S.idx; j++) fs[j].robots.forEach((r) => { if (!here.has(r.id)) S.gone.set(r.id, r); });
   showEvents(f.t);
   show(f);
 }
@@ -321,7 +368,7 @@ async function replay() {
       S.simT += dt * S.speed;
       let i = S.idx;
       while (i + 1 < S.frames.length && S.frames[i + 1].t <= S.simT) i++;
-      if (i !== S.idx) showIndex(i);
+      if (i !== S.idx) showIndex(i, true);
     }
     requestAnimationFrame(tick);
   };
@@ -332,8 +379,8 @@ function controls() {
   $('play').onclick = () => { S.playing = !S.playing; $('play').textContent = S.playing ? 'Pause' : 'Play'; };
   $('speed').onchange = (e) => { S.speed = parseFloat(e.target.value); };
   $('seek').oninput = (e) => showIndex(parseInt(e.target.value, 10));
-  ['links', 'trails', 'discs'].forEach((id) => { $(id).onchange = draw; });
-  window.onresize = draw;
+  ['links', 'trails', 'discs'].forEach((id) => { $(id).onchange = requestDraw; });
+  window.onresize = requestDraw;
   $('scene').onmousemove = (e) => {
     const r = window.devicePixelRatio || 1, x = e.offsetX * r, y = e.offsetY * r;
     let best = null, bd = 15 * r;
@@ -346,7 +393,7 @@ function controls() {
       tip.style.left = (e.offsetX + 12) + 'px'; tip.style.top = (e.offsetY + 12) + 'px';
     }
     tip.hidden = !best;
-    draw();
+    requestDraw();
   };
 }
 

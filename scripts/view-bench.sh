@@ -7,12 +7,13 @@
 #       the live stream that never reads (a stalled browser); with it, that
 #       client and a headless Chromium drawing the page on the same cores.
 #   scripts/view-bench.sh pairs [N] [S] [P]
-#       P rounds (default 3) of four realtime runs of N agents (100) for S
+#       P rounds (default 3) of six realtime runs of N agents (100) for S
 #       seconds (15), in turn: A without --view, B with --view and a headless
-#       Chromium drawing the page, A again, C with --view and a client that
-#       never reads. Prints each run's deadline-miss rate (its own
-#       summary.json), the pair differences B − A and C − A, their medians,
-#       and for C that the run completed every step on time.
+#       Chromium drawing the page; A, C with --view and a client that never
+#       reads; A, D as B with Chromium at nice 19. Prints each run's
+#       deadline-miss rate (its own summary.json), the differences to the A
+#       just before, their medians, and for C that the run completed every
+#       step on time.
 #   scripts/view-bench.sh page [N] [S] [R]
 #       the page itself at N robots (default 1000): an in-process run of a
 #       generated N-robot lattice with --view, opened in headless Chromium
@@ -59,7 +60,8 @@ stalled_client() {
 }
 
 # one realtime run into <out>; <client>: none, stalled, browser (Chromium
-# and a stalled client), chromium (Chromium only); with a client, --view
+# and a stalled client), chromium (Chromium only), nice-chromium (Chromium
+# at nice 19); with a client, --view
 run_one() { # <out> <client>
     local out="$1" client="$2" stall="" view=()
     [ "$client" != none ] && view=(--view "127.0.0.1:$PORT")
@@ -67,8 +69,10 @@ run_one() { # <out> <client>
         stalled_client &
         stall=$!
     fi
-    if [ "$client" = browser ] || [ "$client" = chromium ]; then
-        (sleep 3; exec chromium --headless=new --no-sandbox --disable-gpu --disable-dev-shm-usage \
+    if [ "$client" = browser ] || [ "$client" = chromium ] || [ "$client" = nice-chromium ]; then
+        local nice=0
+        [ "$client" = nice-chromium ] && nice=19
+        (sleep 3; exec nice -n "$nice" chromium --headless=new --no-sandbox --disable-gpu --disable-dev-shm-usage \
             --no-first-run --user-data-dir="$WORK/chromium" --remote-debugging-port=0 \
             "http://127.0.0.1:$PORT/" >/dev/null 2>&1) &
         CHROME_PID=$!
@@ -103,32 +107,35 @@ pairs() {
     N="${1:-100}" S="${2:-15}" P="${3:-3}"
     "$BIN/world" generate --n "$N" --duration "$S" --out "$WORK/flock.toml" >/dev/null || exit 1
     echo "realtime flock of $N agents (generated lattice), $S s per run, $(nproc) cores, load average at start: $(cut -d' ' -f1-3 /proc/loadavg)"
-    echo "deadline-miss rate (% of agent-steps, each run's summary.json); A without --view, B --view + headless Chromium, C --view + a client that never reads"
+    echo "deadline-miss rate (% of agent-steps, each run's summary.json); each arm run right after its own A without --view:"
+    echo "B --view + headless Chromium, C --view + a client that never reads, D --view + headless Chromium at nice 19"
     echo
-    echo "| round | A | B (browser) | B − A | A' | C (stalled) | C − A' | C completed, steps, wall s |"
-    echo "|---:|---:|---:|---:|---:|---:|---:|---|"
+    echo "| round | A | B (browser) | B − A | A | C (stalled) | C − A | A | D (browser, nice 19) | D − A | C: completed, steps, wall s |"
+    echo "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
     local all=()
     for r in $(seq "$P"); do
-        a=$(run_one "$WORK/a-$r" none)
+        a1=$(run_one "$WORK/a1-$r" none)
         b=$(run_one "$WORK/b-$r" chromium)
         a2=$(run_one "$WORK/a2-$r" none)
         c=$(run_one "$WORK/c-$r" stalled)
+        a3=$(run_one "$WORK/a3-$r" none)
+        d=$(run_one "$WORK/d-$r" nice-chromium)
         cs=$(python3 -c "import json,sys; s=json.load(open(sys.argv[1])); print('%s, %s, %.1f' % (s['completed'], s['steps_logged'], s['wall_seconds']))" "$WORK/c-$r/summary.json")
-        all+=("$a $b $a2 $c")
-        python3 -c "import sys; a,b,a2,c=map(float,sys.argv[1:5]); print('| %s | %.3f %% | %.3f %% | %+.3f | %.3f %% | %.3f %% | %+.3f | %s |' % (sys.argv[5],a,b,b-a,a2,c,c-a2,sys.argv[6]))" $a $b $a2 $c "$r" "$cs"
+        all+=("$a1 $b $a2 $c $a3 $d")
+        python3 -c "import sys; a1,b,a2,c,a3,d=map(float,sys.argv[1:7]); print('| %s | %.3f %% | %.3f %% | %+.3f | %.3f %% | %.3f %% | %+.3f | %.3f %% | %.3f %% | %+.3f | %s |' % (sys.argv[7],a1,b,b-a1,a2,c,c-a2,a3,d,d-a3,sys.argv[8]))" $a1 $b $a2 $c $a3 $d "$r" "$cs"
     done
     python3 - "${all[@]}" <<'EOF'
 import statistics as st, sys
 rows = [list(map(float, x.split())) for x in sys.argv[1:]]
-a = [r[0] for r in rows] + [r[2] for r in rows]
-b = [r[1] for r in rows]
-c = [r[3] for r in rows]
-db = [r[1] - r[0] for r in rows]
-dc = [r[3] - r[2] for r in rows]
+a = [r[i] for r in rows for i in (0, 2, 4)]
+def arm(name, i):
+    x = [r[i] for r in rows]
+    d = [r[i] - r[i - 1] for r in rows]
+    return "%s %.3f %% (pair differences %s: median %+.3f points)" % (
+        name, st.median(x), ", ".join("%+.3f" % v for v in d), st.median(d))
 print()
-print("medians: A %.3f %%, B %.3f %%, C %.3f %%; pair differences B − A: median %+.3f (%s), C − A': median %+.3f (%s) percentage points"
-      % (st.median(a), st.median(b), st.median(c), st.median(db), ", ".join("%+.3f" % d for d in db),
-         st.median(dc), ", ".join("%+.3f" % d for d in dc)))
+print("medians: A %.3f %% (all %d runs); %s; %s; %s" % (
+    st.median(a), len(a), arm("B", 1), arm("C", 3), arm("D", 5)))
 EOF
 }
 

@@ -16,15 +16,16 @@ const S = {
 
 // what the page costs, for the benchmark (scripts/view-bench.sh page):
 // scene draws and their time, messages of the live stream and their
-// parse time, and the browser's frames (requestAnimationFrame callbacks)
-const STATS = { since: performance.now(), draws: 0, drawMs: [], messages: 0, bytes: 0, parseMs: [], frames: 0 };
+// parse time, and the browser's frames (requestAnimationFrame callbacks,
+// counted only once flockView.resetStats() asked for it: the count keeps
+// the browser drawing at its full frame rate)
+const STATS = { since: performance.now(), draws: 0, drawMs: [], messages: 0, bytes: 0, parseMs: [], frames: 0, counting: false };
 const KEEP = 500;           // times kept per figure
 function timed(list, t0) {
   list.push(performance.now() - t0);
   if (list.length > KEEP) list.shift();
 }
 function countFrames() { STATS.frames += 1; requestAnimationFrame(countFrames); }
-requestAnimationFrame(countFrames);
 function summarise(list) {
   const a = list.slice().sort((x, y) => x - y), n = a.length;
   const q = (p) => (n ? a[Math.min(n - 1, Math.floor(p * n))] : null);
@@ -44,6 +45,7 @@ window.flockView = {
   },
   resetStats: () => {
     Object.assign(STATS, { since: performance.now(), draws: 0, drawMs: [], messages: 0, bytes: 0, parseMs: [], frames: 0 });
+    if (!STATS.counting) { STATS.counting = true; requestAnimationFrame(countFrames); }
   },
   colours: COLOURS,
   state: () => ({

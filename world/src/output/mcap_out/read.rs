@@ -18,7 +18,7 @@ use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::io::Read;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The name of the metadata record that holds the [`RunPlan`].
 pub const PLAN_RECORD: &str = "flocksim.run";
@@ -229,59 +229,72 @@ fn headed(path: &Path) -> anyhow::Result<CsvOut> {
     csv_out_headed::<TrajectoryRow<&str>>(path)
 }
 
-/// `dir/run.mcap` → `dir/trajectory.csv`, whole steps only (as
-/// [`crate::output::export_csv`] does with the binary logs).
-pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
-    let path = dir.join(MCAP_FILE);
-    let out = dir.join("trajectory.csv");
-    let other = |e: anyhow::Error| Stop::Failed(ExportError::Other(format!("{e:#}")));
-    let mut c = None;
-    let mut plan: Option<RunPlan> = None;
-    let mut recorded_plan = false;
-    let mut steps = 0u64;
-    let mut t = String::new();
-    let damaged = stream(&path, |seen| {
-        let data = match seen {
+fn other(e: anyhow::Error) -> ExportError {
+    ExportError::Other(format!("{e:#}"))
+}
+
+/// `trajectory.csv` being written from the `/robots` messages.
+struct CsvOfMcap<'a> {
+    dir: &'a Path,
+    out: PathBuf,
+    csv: Option<CsvOut>,
+    plan: Option<RunPlan>,
+    /// Whether the plan is the MCAP's own (its thinning known).
+    recorded_plan: bool,
+    steps: u64,
+    t: String,
+}
+
+impl CsvOfMcap<'_> {
+    fn seen(&mut self, seen: Seen<'_>) -> Result<(), Stop> {
+        match seen {
             Seen::Metadata(m) if m.name == PLAN_RECORD => {
-                plan = RunPlan::from_metadata(&m.metadata);
-                recorded_plan = plan.is_some();
-                return Ok(());
+                self.plan = RunPlan::from_metadata(&m.metadata);
+                self.recorded_plan = self.plan.is_some();
+                Ok(())
             }
             Seen::Message {
                 topic: "/robots",
                 data,
-            } => data,
-            _ => return Ok(()),
-        };
-        if plan.is_none() {
-            plan = plan_of_folder(dir);
+            } => self.robots(data),
+            _ => Ok(()),
         }
-        let Some(p) = &plan else {
+    }
+
+    /// One logged step: its rows.
+    fn robots(&mut self, data: &[u8]) -> Result<(), Stop> {
+        if self.plan.is_none() {
+            self.plan = plan_of_folder(self.dir);
+        }
+        let Some(p) = &self.plan else {
             return Err(Stop::Failed(ExportError::Other(format!(
                 "{}: no record of the run's step, and no scenario.toml beside it",
-                path.display()
+                self.dir.join(MCAP_FILE).display()
             ))));
         };
+        let steps = self.steps;
         let msg: RobotsMsg = serde_json::from_slice(data).map_err(|e| {
             Stop::Damaged(format!("/robots message {steps} is not flock.Robots ({e})"))
         })?;
         let want = steps.saturating_mul(p.every);
-        if recorded_plan && msg.k != want {
+        if self.recorded_plan && msg.k != want {
             return Err(Stop::Damaged(format!(
                 "/robots message {steps} is of step {}, not {want}",
                 msg.k
             )));
         }
-        if c.is_none() {
-            c = Some(headed(&out).map_err(other)?);
-        }
-        let Some(c) = c.as_mut() else { return Ok(()) };
         use std::fmt::Write as _;
-        t.clear();
-        write!(t, "{:.*}", p.t_decimals, msg.t).ok();
+        self.t.clear();
+        write!(self.t, "{:.*}", p.t_decimals, msg.t).ok();
+        if self.csv.is_none() {
+            self.csv = Some(headed(&self.out).map_err(|e| Stop::Failed(other(e)))?);
+        }
+        let Some(c) = self.csv.as_mut() else {
+            return Ok(());
+        };
         for r in msg.robots {
             c.serialize(TrajectoryRow {
-                t: t.as_str(),
+                t: self.t.as_str(),
                 id: r.id,
                 x: r.x,
                 y: r.y,
@@ -291,22 +304,37 @@ pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
                 tau_r: r.tau[0],
                 tau_l: r.tau[1],
             })
-            .map_err(|e| other(e.into()))?;
+            .map_err(|e| Stop::Failed(other(e.into())))?;
         }
-        steps += 1;
-        c.commit(false).map_err(other)
-    })?;
-    let mut c = match c {
-        Some(c) => c,
-        None => headed(&out).map_err(|e| ExportError::Other(format!("{e:#}")))?,
+        self.steps += 1;
+        c.commit(false).map_err(|e| Stop::Failed(other(e)))
+    }
+}
+
+/// `dir/run.mcap` → `dir/trajectory.csv`, whole steps only (as
+/// [`crate::output::export_csv`] does with the binary logs).
+pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
+    let mut w = CsvOfMcap {
+        dir,
+        out: dir.join("trajectory.csv"),
+        csv: None,
+        plan: None,
+        recorded_plan: false,
+        steps: 0,
+        t: String::new(),
     };
-    c.commit(true)
-        .map_err(|e| ExportError::Other(format!("{e:#}")))?;
+    let damaged = stream(&dir.join(MCAP_FILE), |seen| w.seen(seen))?;
+    let mut c = match w.csv {
+        Some(c) => c,
+        None => headed(&w.out).map_err(other)?,
+    };
+    c.commit(true).map_err(other)?;
     Ok(Exported {
-        path: out,
-        steps,
-        expected: plan
-            .filter(|_| recorded_plan)
+        path: w.out,
+        steps: w.steps,
+        expected: w
+            .plan
+            .filter(|_| w.recorded_plan)
             .map(|p| p.steps / p.every + 1),
         damaged,
     })

@@ -408,7 +408,10 @@ fn a_cut_short_mcap_exports_its_whole_steps_with_exit_4() {
         "{err}"
     );
     let kept = rows(&cut.join("trajectory.csv"));
-    assert!(kept > 0 && kept < every_step && kept.is_multiple_of(10), "{kept}");
+    assert!(
+        kept > 0 && kept < every_step && kept.is_multiple_of(10),
+        "{kept}"
+    );
     // what it kept is the start of the whole export, row for row
     let whole = std::fs::read_to_string(full.join("trajectory.csv")).unwrap();
     let part = std::fs::read_to_string(cut.join("trajectory.csv")).unwrap();

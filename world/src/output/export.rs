@@ -69,6 +69,21 @@ impl Exported {
     }
 }
 
+/// The log a run wrote in place of `trajectory.csv`: `trajectory.zst`,
+/// `trajectory.bin` or `run.mcap`, the first there is (`trajectory.bin`
+/// when none is).
+pub fn trajectory_log(dir: &Path) -> PathBuf {
+    [
+        super::compact::COMPACT_FILE,
+        "trajectory.bin",
+        super::mcap_out::MCAP_FILE,
+    ]
+    .iter()
+    .map(|f| dir.join(f))
+    .find(|p| p.exists())
+    .unwrap_or_else(|| dir.join("trajectory.bin"))
+}
+
 /// Opens a run's log file, which must be a regular file.
 pub(super) fn open_log_file(path: &Path) -> Result<File, ExportError> {
     let f = File::open(path).map_err(|err| ExportError::NoLog {
@@ -228,8 +243,12 @@ impl StepLog for BinLog {
 /// (f32 values) when there is one, else `trajectory.bin` (the same bytes a
 /// CSV run writes); whole steps only.
 pub fn export_csv(dir: &Path) -> Result<Exported, ExportError> {
-    if dir.join(super::compact::COMPACT_FILE).exists() {
+    let log = trajectory_log(dir);
+    if log.ends_with(super::compact::COMPACT_FILE) {
         return super::compact::export(dir);
+    }
+    if log.ends_with(super::mcap_out::MCAP_FILE) {
+        return super::mcap_out::read::export_csv(dir);
     }
     let log = open_bin(dir.join("trajectory.bin"))?;
     let every = log.plan.map_or(1, |p| p.every.max(1));

@@ -33,7 +33,7 @@ pub struct Options {
 #[cfg(feature = "test-hooks")]
 mod hooks;
 #[cfg(feature = "test-hooks")]
-pub use hooks::{Misbehave, Misbehaviour};
+pub use hooks::{Misbehave, Misbehaviour, SLOW_ONCE};
 
 pub use flock_transport::Exit;
 
@@ -123,7 +123,10 @@ impl Server for Agent<'_> {
     type Request = (NeighbourhoodHeader, u64);
 
     fn hello(&mut self) -> Result<(), IpcError> {
-        self.ports.send_hello()
+        self.ports.send_hello()?;
+        #[cfg(feature = "test-hooks")]
+        hooks::after_hello(self.opts.id, self.opts.misbehave);
+        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), IpcError> {

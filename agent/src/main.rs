@@ -28,7 +28,9 @@ struct Cli {
     #[arg(long)]
     trace: Option<std::path::PathBuf>,
     /// Test only (feature `test-hooks`): send non-finite torques (`nan`), torques stamped with a
-    /// wrong step (`wrong-step`), or right torques 25 ms late (`slow`) …
+    /// wrong step (`wrong-step`), right torques 25 ms late (`slow`), one right torque 300 ms late
+    /// (`slow-once`, at the step of --misbehave-from only), or exit right after the hello
+    /// (`exit-after-hello`) …
     #[cfg(feature = "test-hooks")]
     #[arg(long, hide = true, value_parser = parse_misbehave)]
     misbehave: Option<agent::Misbehave>,

@@ -174,7 +174,17 @@ pub fn describe(s: &Summary) -> String {
     let status = if let Some(d) = &s.diverged {
         format!("DIVERGED: {d}")
     } else if s.completed {
-        "completed".into()
+        // not a run of every robot under its law when some never was
+        match s.processes.as_ref().map(|p| &p.never_controlled) {
+            Some(ids) if !ids.is_empty() => format!(
+                "completed, but robots {} never controlled",
+                ids.iter()
+                    .map(|i| i.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            _ => "completed".into(),
+        }
     } else {
         "stopped early".into()
     };

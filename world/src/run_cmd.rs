@@ -55,7 +55,7 @@ pub struct RunArgs {
     /// leader is out of everyone's reach), which breaks the thesis's assumption.
     #[arg(long)]
     allow_disconnected: bool,
-    /// Seconds to wait for every agent and the leader to appear.
+    /// Seconds to wait for every agent and the leader to appear, and then for their first answers.
     #[arg(long, default_value_t = 60.0, value_parser = flock_transport::cli::seconds)]
     startup_timeout: f64,
     /// Draw the figures into <out>/figures/ at the end.

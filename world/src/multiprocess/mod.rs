@@ -9,15 +9,22 @@
 //!   torque that misses its step's deadline is not applied late, the robot
 //!   keeps its previous torque (zero-order hold), limited by the safeguard
 //!   at its present state (`flock::hold`), and the miss is counted.
+//!
+//! In both, step 0 is the start-up exchange, without a deadline: the run
+//! does not start before every agent that is there has answered once
+//! ([`startup`]).
 
+mod answers;
 mod collect;
+mod finish;
 mod leader;
 mod liveness;
 mod pacing;
+mod startup;
 
 use crate::dispatch::Window;
 use crate::engine::World;
-use crate::latency::{LatencyRecorder, Timestamps};
+use crate::latency::LatencyRecorder;
 use crate::pipeline::Controllers;
 use crate::report::{Event, ProcessReport};
 use anyhow::{bail, Context, Result};
@@ -61,7 +68,8 @@ pub use flock::scenario::LostPolicy;
 pub struct Options {
     pub run: RunName,
     pub timing: Timing,
-    /// How long to wait for every agent (and the leader) to appear.
+    /// How long to wait for every agent (and the leader) to appear, and
+    /// then for their first answers (step 0, [`startup`]).
     pub startup_timeout: Duration,
     /// Lockstep: after this long without progress the world checks whether
     /// the agents it waits for are alive.
@@ -144,12 +152,8 @@ pub struct MultiProcess {
     rejected_torques: u64,
     /// Processes refused (unknown id, id taken) that reported it.
     refused_claims: u64,
-    /// Last time the expensive node listing ran.
-    last_full_check: Instant,
-    /// A background clean-up of dead nodes' shared memory.
-    cleaner: Option<std::thread::JoinHandle<Vec<String>>>,
-    /// The dead nodes of a finished listing, not yet looked at.
-    dead_nodes: Option<Vec<String>>,
+    /// Last time the node listing of the start-up ran ([`startup`]).
+    last_listing: Option<Instant>,
     startup: Duration,
     steps: u64,
     latency: LatencyRecorder,
@@ -180,10 +184,6 @@ const LATE_WINDOW: Duration = Duration::from_millis(2);
 
 /// The longest single wait for torques.
 const WAIT_SLICE: Duration = Duration::from_millis(10);
-
-/// The node listing behind a full liveness check costs milliseconds: at
-/// most this often.
-const FULL_CHECK_EVERY: Duration = Duration::from_millis(200);
 
 impl MultiProcess {
     /// Claims the run name, creates every service sized for the scenario,
@@ -290,9 +290,7 @@ impl MultiProcess {
             leader_misses: 0,
             rejected_torques: 0,
             refused_claims: 0,
-            last_full_check: Instant::now(),
-            cleaner: None,
-            dead_nodes: None,
+            last_listing: None,
             startup: t.elapsed(),
             steps: 0,
             live: Live {
@@ -473,8 +471,6 @@ impl Controllers for MultiProcess {
             Timing::Realtime { period, .. } => self.pacing.begin_at(k, period.as_nanos() as u64),
             Timing::Lockstep => self.pacing.begin_now(),
         }
-        // what a background listing found (a process that never told its pid)
-        self.take_listing(w);
         self.take_back(w)?;
         let mut refused = Vec::new();
         self.ports.drain_refusals(|r| refused.push(r))?;
@@ -499,6 +495,8 @@ impl Controllers for MultiProcess {
         }
         self.request_leader(w, k)?;
         let deadline = match self.opts.timing {
+            // the start-up exchange waits for the leader's first state
+            _ if self.starting() => Instant::now() + self.opts.startup_timeout,
             // the leader answers within a fraction of the period, or is extrapolated
             Timing::Realtime { period, .. } => Instant::now() + period / 4,
             // a live leader that is stopped must not hold the run for ever
@@ -517,12 +515,12 @@ impl Controllers for MultiProcess {
             self.signalled.retain(|&id| id != LEADER_ID as usize);
             if last_check.elapsed() > self.opts.stall_check {
                 last_check = Instant::now();
-                self.check_liveness(w, true);
+                self.check_liveness(w);
             }
         }
         if !matches!(self.leader_state, Some((s, _)) if s == k) && self.leader_alive {
             // late, or gone? a dead pid is cheap to see
-            self.check_liveness(w, false);
+            self.check_liveness(w);
         }
         Ok(self.leader_of_step(w, k))
     }
@@ -591,6 +589,8 @@ impl MultiProcess {
 
     /// Sends every live agent its neighbourhood, takes the torques in
     /// until each answered or the deadline, then holds the missed ones.
+    /// Step 0 is the start-up exchange ([`startup`]): no realtime deadline,
+    /// the start-up timeout instead of the answer timeout.
     fn torques_of_step(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
         let k = w.k;
         let broadcast = w.leader_broadcast();
@@ -611,6 +611,7 @@ impl MultiProcess {
             self.request_leader(w, k + 1)?;
         }
         let deadline = match self.opts.timing {
+            Timing::Realtime { .. } if self.starting() => None,
             Timing::Realtime { period, margin } => {
                 let scheduled = self.pacing.step_start_ns + (period - margin).as_nanos() as u64;
                 Some(scheduled.max(monotonic_ns() + LATE_WINDOW.as_nanos() as u64))
@@ -618,47 +619,52 @@ impl MultiProcess {
             Timing::Lockstep => None,
         };
         // realtime: from half-way to the deadline on, every remaining agent
-        // gets its neighbourhood at once (each keeps time to answer)
-        let all_at = deadline.map(|d| t_pub + (d.saturating_sub(t_pub)) / 2);
+        // gets its neighbourhood at once (each keeps time to answer), and
+        // the pids of those still pending are looked at once
+        let half_way = deadline.map(|d| t_pub + (d.saturating_sub(t_pub)) / 2);
+        let mut pids_checked = false;
         let mut pending = order.len();
-        let lockstep = self.opts.timing == Timing::Lockstep;
         let mut last_progress = Instant::now();
-        let step_began = Instant::now();
+        let (step_began, patience) = (Instant::now(), self.patience());
         let mut signalled = std::mem::take(&mut self.signalled);
         while pending > 0 {
+            let now = monotonic_ns();
+            let past_half = half_way.is_some_and(|t| now >= t);
             if next < order.len() {
-                let all = all_at.is_some_and(|t| monotonic_ns() >= t);
-                expiry = self.dispatch(w, &order, &mut next, all, broadcast)?;
+                expiry = self.dispatch(w, &order, &mut next, past_half, broadcast)?;
             }
-            if deadline.is_none() && step_began.elapsed() > self.opts.answer_timeout {
+            if past_half && !pids_checked {
+                // a dead agent is not waited for to the deadline: its loss
+                // is handled inside the step, and the others keep theirs
+                pids_checked = true;
+                self.check_liveness(w);
+                pending = self.pending(w);
+                if pending == 0 {
+                    break;
+                }
+            }
+            if deadline.is_none() && step_began.elapsed() > patience {
                 // alive but silent (stopped, or answering nonsense): go on
                 break;
             }
-            let now = monotonic_ns();
             if deadline.is_some_and(|d| now >= d) {
                 break;
             }
             // at most a slice at a time (lockstep looks at its stall check),
-            // never past the deadline: ppoll, not a jiffy-counted timeout
-            let mut until = now + WAIT_SLICE.as_nanos() as u64;
-            until = until.min(deadline.unwrap_or(u64::MAX));
-            if next < order.len() {
-                // wake up when a place in the window frees by time
-                for t in expiry.into_iter().chain(all_at) {
-                    until = until.min(t.max(now));
-                }
+            // never past the deadline: ppoll, not a jiffy-counted timeout;
+            // wake up when a place in the window frees by time, and half-way
+            let mut until = (now + WAIT_SLICE.as_nanos() as u64).min(deadline.unwrap_or(u64::MAX));
+            let window = expiry.filter(|_| next < order.len());
+            for t in window.into_iter().chain(half_way.filter(|_| !pids_checked)) {
+                until = until.min(t.max(now));
             }
             self.ports
                 .wait_ready_until(until, |id| signalled.push(id))?;
             let stalled = last_progress.elapsed() > self.opts.stall_check;
             if stalled {
                 // an event may have been merged away: look at everyone pending
-                signalled.extend(
-                    self.agents
-                        .iter()
-                        .filter(|a| a.alive && !a.answered)
-                        .map(|a| a.id as usize),
-                );
+                let all = self.agents.iter().filter(|a| a.alive && !a.answered);
+                signalled.extend(all.map(|a| a.id as usize));
             }
             for id in signalled.drain(..) {
                 let Some(&a) = self.by_event.get(&id) else {
@@ -667,241 +673,20 @@ impl MultiProcess {
                 if !self.agents[a].alive {
                     continue; // its hello is taken at the next step
                 }
-                let t_recv = monotonic_ns();
-                let mut got = collect::Drained::default();
-                self.ports.drain_torques(a, |m| got.take(&m, k, lockstep))?;
-                let collect::Drained {
-                    answer: fresh,
-                    rejected,
-                    pid,
-                    stamps,
-                } = got;
-                let stamps =
-                    stamps.map(|[world_publish, agent_receive, agent_publish]| Timestamps {
-                        world_publish,
-                        agent_receive,
-                        agent_publish,
-                        world_receive: t_recv,
-                    });
-                if !rejected.is_empty() {
-                    self.rejected_torques += rejected.len() as u64;
-                    let id = self.agents[a].id;
-                    for why in rejected {
-                        self.event(w, "torque_rejected", Some(id), why);
-                    }
-                }
-                let ag = &mut self.agents[a];
-                if let Some(p) = pid {
-                    ag.pid = Some(p);
-                    ag.heard = true;
-                }
-                // realtime: an answer taken in after the deadline (the world
-                // itself woke late) is not applied late; it counts as missed
-                let late = deadline.is_some_and(|d| t_recv > d);
-                if let (Some(answer), false, false) = (fresh, ag.answered, late) {
-                    if w.active[ag.robot] {
-                        // a rejected answer leaves the previous torque in
-                        // place, within the safeguard's limits
-                        if let Some((tau, u, safeguarded)) = answer {
-                            torques[ag.robot] = tau;
-                            ag.controlled = true;
-                            w.demand[ag.robot] = crate::engine::Demand {
-                                u,
-                                safeguarded,
-                                fresh: true,
-                            };
-                            if let Some(ts) = stamps {
-                                self.latency.exchange(a, ts);
-                            }
-                        } else {
-                            torques[ag.robot] = w.held_torque(ag.robot, torques[ag.robot]);
-                        }
-                        ag.answered = true;
-                        ag.consecutive_misses = 0;
-                        ag.silent_steps = 0;
-                        pending -= 1;
-                        last_progress = Instant::now();
-                    }
+                if self.take_answer(w, a, deadline, torques)? {
+                    pending -= 1;
+                    last_progress = Instant::now();
                 }
             }
             if stalled && pending > 0 {
-                // lockstep must not hang on a dead agent
+                // lockstep (and the start-up) must not hang on a dead agent
                 last_progress = Instant::now();
-                self.check_liveness(w, true);
-                pending = self
-                    .agents
-                    .iter()
-                    .filter(|ag| ag.alive && w.active[ag.robot] && !ag.answered)
-                    .count();
+                self.check_liveness(w);
+                pending = self.pending(w);
             }
         }
         self.signalled = signalled;
-        let wait_us = (monotonic_ns() - t_pub) as f64 / 1e3;
-        // misses (realtime) and robots without a controller
-        let mut suspicious = None;
-        let mut unresponsive = Vec::new();
-        // this step's misses, exactly as the summary counts them
-        let mut step_misses = 0;
-        for a in 0..self.agents.len() {
-            let (i, alive, answered) = {
-                let ag = &self.agents[a];
-                (ag.robot, ag.alive, ag.answered)
-            };
-            if !w.active[i] || !alive || answered {
-                continue;
-            }
-            // zero-order hold: the previous torque stays, within the
-            // safeguard's limits (flock::hold)
-            torques[i] = w.held_torque(i, torques[i]);
-            let ag = &mut self.agents[a];
-            ag.misses += 1;
-            step_misses += 1;
-            ag.consecutive_misses += 1;
-            // silent, not merely late: a slow agent that answers after the
-            // deadline is heard, and is not taken for a stopped one
-            ag.silent_steps = if ag.heard { 0 } else { ag.silent_steps + 1 };
-            let full = ag.consecutive_misses >= 3;
-            let streak = ag.silent_steps;
-            let id = ag.id;
-            suspicious = Some(suspicious.unwrap_or(false) | full);
-            self.event(w, "deadline_miss", Some(id), String::new());
-            if streak >= self.opts.unresponsive_after {
-                unresponsive.push(a);
-            }
-        }
-        if let Some(full) = suspicious {
-            self.check_liveness(w, full);
-        }
-        for a in unresponsive {
-            // alive (its pid is) but silent for so many steps: stopped or
-            // hung. Lost until it answers again (`take_back`).
-            if self.agents[a].alive {
-                self.agents[a].alive = false;
-                let (id, n) = (self.agents[a].id, self.agents[a].silent_steps);
-                let policy = format!("{:?}", self.opts.lost).to_lowercase();
-                self.event(
-                    w,
-                    "agent_unresponsive",
-                    Some(id),
-                    format!("no answer for {n} steps; robot {policy}"),
-                );
-            }
-        }
-        for a in 0..self.agents.len() {
-            let (i, alive, id) = (
-                self.agents[a].robot,
-                self.agents[a].alive,
-                self.agents[a].id,
-            );
-            if !w.active[i] || alive {
-                continue;
-            }
-            if self.opts.lost == LostPolicy::Remove {
-                w.active[i] = false;
-                self.event(w, "robot_removed", Some(id), String::new());
-            } else {
-                // from the next step on, the others see it by range only
-                w.as_obstacle[i] = self.opts.lost == LostPolicy::Obstacle;
-                torques[i] = self.lost_torque(w, i);
-            }
-        }
-        let answered = self.agents.iter().filter(|a| a.answered).count();
-        let lost = self.agents.iter().filter(|a| !a.alive).count();
-        {
-            use std::sync::atomic::Ordering::Relaxed;
-            self.live.agents.store(self.agents.len() - lost, Relaxed);
-            let misses = self.agents.iter().map(|a| a.misses).sum();
-            self.live.misses.store(misses, Relaxed);
-        }
-        self.latency.step(
-            k,
-            self.pacing.start_late_ns,
-            (wait_us * 1e3) as u64,
-            answered,
-            step_misses,
-            lost,
-        );
-        self.steps += 1;
+        self.end_exchange(w, torques, t_pub);
         Ok(())
-    }
-
-    /// Writes `latency.json` and tells every process the run is over.
-    fn finish_run(&mut self, _w: &World) -> Result<()> {
-        // (the processes are told to stop even if this fails: a full disk)
-        let written = self
-            .latency
-            .finish()
-            .and_then(|()| match &self.opts.latency_dir {
-                Some(d) => {
-                    let p = d.join("latency.json");
-                    let text = serde_json::to_string_pretty(&self.latency.report())? + "\n";
-                    std::fs::write(&p, text)
-                        .with_context(|| format!("cannot write {}", p.display()))
-                }
-                None => Ok(()),
-            });
-        if let Some(h) = self.cleaner.take() {
-            let _ = h.join();
-        }
-        // tell every process the run is over
-        for a in 0..self.agents.len() {
-            let header = NeighbourhoodHeader {
-                command: command::STOP,
-                robot: self.agents[a].id,
-                t_publish_ns: monotonic_ns(),
-                ..Default::default()
-            };
-            let _ = self.ports.send_neighbourhood(a, header, &[]);
-        }
-        if self.ports.has_leader() {
-            let _ = self.ports.send_leader_request(LeaderRequest {
-                command: command::STOP,
-                t_publish_ns: monotonic_ns(),
-                ..Default::default()
-            });
-        }
-        written
-    }
-
-    /// The figures of the processes for the summary.
-    fn process_report(&self) -> ProcessReport {
-        let misses: u64 = self.agents.iter().map(|a| a.misses).sum();
-        // one pass over the histograms (per agent too)
-        let latency = self.latency.report();
-        ProcessReport {
-            run: self.opts.run.to_string(),
-            timing: self.opts.timing.name().to_string(),
-            dispatch_window: self.opts.window.to_string(),
-            agents: self.agents.len(),
-            startup_seconds: self.startup.as_secs_f64(),
-            steps: self.steps,
-            deadline_misses: misses,
-            deadline_miss_rate: if self.steps > 0 {
-                misses as f64 / (self.steps as f64 * self.agents.len().max(1) as f64)
-            } else {
-                0.0
-            },
-            misses_per_agent: self
-                .agents
-                .iter()
-                .filter(|a| a.misses > 0)
-                .map(|a| (a.id, a.misses))
-                .collect(),
-            rejected_torques: self.rejected_torques,
-            refused_claims: self.refused_claims,
-            late_step_starts: self.pacing.late_starts,
-            max_late_streak: self.pacing.max_late_streak,
-            max_start_jitter_ms: self.pacing.max_jitter_ns as f64 / 1e6,
-            leader_misses: self.leader_misses,
-            never_controlled: self
-                .agents
-                .iter()
-                .filter(|a| !a.controlled)
-                .map(|a| a.id)
-                .collect(),
-            lost_policy: self.opts.lost,
-            steps_meeting_deadline: latency.steps_meeting_deadline,
-            latency: latency.run,
-        }
     }
 }

@@ -1,13 +1,17 @@
 //! The pace of the steps: lockstep starts a step as soon as the last one is
 //! done; realtime starts step k at `t0 + k·period` (absolute, no drift) and
-//! keeps count of the steps that began late.
+//! keeps count of the steps that began late. Step 0 is the start-up
+//! exchange, without a deadline ([`super::startup`]): however long it took,
+//! the periods count from its end, `t0` being when step 1 is asked for, so
+//! that step 1 comes one period after step 0 ended (counted from a step 0
+//! that overran, steps 1, 2, … would all begin late, back to back).
 
 use flock_transport::msg::{monotonic_ns, sleep_until_ns};
 
 /// When the steps began, and how late (realtime).
 #[derive(Debug, Default)]
 pub(super) struct Pacing {
-    /// When step 0 began (monotonic ns).
+    /// When the periods begin: the end of step 0 (monotonic ns).
     t0_ns: Option<u64>,
     /// When this step was due to begin (monotonic ns).
     pub step_start_ns: u64,
@@ -26,12 +30,18 @@ impl Pacing {
         self.step_start_ns = monotonic_ns();
     }
 
-    /// Realtime: waits for step k's time (`t0 + k·period`) and records how
-    /// late the step began.
+    /// Realtime: waits for step k's time (`t0 + k·period`, `t0` when step 1
+    /// is asked for: the end of step 0) and records how late the step
+    /// began. Step 0 begins at once.
     pub fn begin_at(&mut self, k: u64, period_ns: u64) {
-        let t0 = *self.t0_ns.get_or_insert_with(monotonic_ns);
-        let target = t0 + k * period_ns;
         let mut now = monotonic_ns();
+        // step 0 (no deadline), or the first step after it: the periods
+        // count from here
+        let t0 = match self.t0_ns {
+            Some(t0) if k > 1 => t0,
+            _ => *self.t0_ns.insert(now),
+        };
+        let target = t0 + k * period_ns;
         while now < target {
             sleep_until_ns(target);
             now = monotonic_ns();
@@ -83,9 +93,34 @@ mod tests {
         let mut p = Pacing::default();
         let period = 2_000_000; // 2 ms
         p.begin_at(0, period);
+        p.begin_at(1, period);
+        let t1 = p.step_start_ns;
+        p.begin_at(4, period);
+        assert_eq!(p.step_start_ns, t1 + 3 * period, "no drift: t0 + k·period");
+        assert!(monotonic_ns() >= t1 + 3 * period, "it waited for that time");
+    }
+
+    #[test]
+    fn step_1_comes_one_period_after_a_step_0_that_overran() {
+        let mut p = Pacing::default();
+        let period = 2_000_000; // 2 ms
+        p.begin_at(0, period);
         let t0 = p.step_start_ns;
-        p.begin_at(3, period);
-        assert_eq!(p.step_start_ns, t0 + 3 * period, "no drift: t0 + k·period");
-        assert!(monotonic_ns() >= t0 + 3 * period, "it waited for that time");
+        // step 0 (the start-up exchange) takes ten periods
+        sleep_until_ns(t0 + 10 * period);
+        let end0 = monotonic_ns();
+        p.begin_at(1, period);
+        // (the step's own time: how late it began is the machine's)
+        assert!(
+            p.step_start_ns >= end0 + period,
+            "a period after step 0 ended"
+        );
+        let t1 = p.step_start_ns;
+        p.begin_at(2, period);
+        assert_eq!(
+            p.step_start_ns,
+            t1 + period,
+            "and the periods count from there"
+        );
     }
 }

@@ -3,6 +3,7 @@
 //! (by pid) and checks that no iceoryx2 resource of the run is left.
 
 use flock_transport::RunName;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -448,4 +449,147 @@ pub fn events(out: &Path) -> Vec<(u64, String, String, String)> {
             (r[0].parse().unwrap(), field(2), field(3), field(4))
         })
         .collect()
+}
+
+/// Rows of a CSV file, each whole.
+pub fn whole_rows(path: &Path) -> Vec<csv::StringRecord> {
+    let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let n = rd.headers().unwrap().len();
+    rd.records()
+        .map(|r| {
+            let r = r.unwrap_or_else(|e| panic!("{} does not parse: {e}", path.display()));
+            assert_eq!(r.len(), n, "{}: a torn row {r:?}", path.display());
+            r
+        })
+        .collect()
+}
+
+/// The last step of every per-step file of a run folder (h = 0.01), after
+/// checking that each holds steps 0…K once each (the trajectory: whole
+/// steps of `robots` rows). Returns (file, K).
+pub fn last_steps(out: &Path, robots: usize) -> Vec<(String, i64)> {
+    let step_of_t = |t: &str| (t.parse::<f64>().unwrap() / 0.01).round() as i64;
+    let mut v = Vec::new();
+    for f in ["trajectory.csv", "metrics.csv", "leader.csv", "latency.csv"] {
+        let p = out.join(f);
+        if !p.exists() {
+            continue;
+        }
+        let r = whole_rows(&p);
+        let per = if f == "trajectory.csv" { robots } else { 1 };
+        assert_eq!(r.len() % per, 0, "{f}: a partial step");
+        for (k, chunk) in r.chunks(per).enumerate() {
+            for row in chunk {
+                let s = if f == "latency.csv" {
+                    row[0].parse::<i64>().unwrap()
+                } else {
+                    step_of_t(&row[0])
+                };
+                assert_eq!(s, k as i64, "{f}: step {k} missing or twice: {row:?}");
+            }
+        }
+        v.push((f.to_string(), (r.len() / per) as i64 - 1));
+    }
+    v
+}
+
+/// Asserts that nothing of a multi-process run's files was lost: every
+/// per-step file (trajectory, metrics, leader, latency) parses, holds each
+/// step 0…K once (whole steps of `robots` rows in the trajectory), and ends
+/// at the step K that `summary.json` names; returns K.
+pub fn assert_whole_run(out: &Path, robots: usize) -> i64 {
+    let ends = last_steps(out, robots);
+    let s = summary(out);
+    let k = s["last_step"].as_i64().expect("summary.json has last_step");
+    for (f, e) in &ends {
+        assert_eq!(
+            *e, k,
+            "{f} ends at step {e}, summary.json says {k}: {ends:?}"
+        );
+    }
+    assert!(ends.iter().any(|(f, _)| f == "latency.csv"), "{ends:?}");
+    k
+}
+
+/// An agent that dies after its hello but before step 0 (issue 13), in
+/// `mode` (`lockstep` or `realtime`): the run starts (the agent was there), the agent is lost at step 0 with an
+/// `agent_lost` event, the lost policy applies to its robot from step 0 on,
+/// and the run does not pass for one with every robot controlled: the
+/// summary lists the robot as never controlled and the printed summary
+/// says so.
+pub fn dead_after_hello(mode: &str) {
+    let dead = 10u32;
+    let run = unique_run("hello0");
+    let dir = TempDir::new("hello0");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
+    let mut procs = Procs::default();
+    // the world as a user starts it (not --quiet): what it prints is read
+    let mut w = Command::new(&bins().world);
+    w.arg("run")
+        .arg(&scen)
+        .args(["--mode", mode, "--run", &run, "--force"])
+        .args(["--startup-timeout", "60", "--lost", "coast", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped());
+    procs.spawn("world", &mut w);
+    for id in 1..=10u32 {
+        let mut a = agent_cmd(&run, id);
+        if id == dead {
+            a.args(["--misbehave", "exit-after-hello"]);
+        }
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    let mut said = String::new();
+    procs
+        .get("world")
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut said)
+        .unwrap();
+    assert!(st.success(), "{st:?}\n{said}");
+    let st = procs
+        .wait(&format!("agent-{dead}"), Duration::from_secs(20))
+        .expect("the agent exited after its hello");
+    assert_eq!(st.code(), Some(1));
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    let ev = events(&out);
+    let lost: Vec<_> = ev.iter().filter(|e| e.1 == "agent_lost").collect();
+    assert_eq!(lost.len(), 1, "{ev:?}");
+    assert_eq!((lost[0].0, lost[0].2.as_str()), (0, "10"), "{ev:?}");
+    assert!(lost[0].3.contains("robot coast"), "{lost:?}");
+    // the policy from step 0 on: no torque on robot 10 at any step
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let r10: Vec<csv::StringRecord> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| r[1] == *dead.to_string())
+        .collect();
+    assert_eq!(r10.len(), 201);
+    assert!(
+        r10.iter().all(|r| &r[7] == "0.0" && &r[8] == "0.0"),
+        "robot {dead} had a torque: {:?}",
+        r10.iter().find(|r| &r[7] != "0.0")
+    );
+    // it says so: in summary.json and in what the world printed
+    assert_eq!(s["processes"]["never_controlled"], serde_json::json!([10]));
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert!(
+        said.contains("NOT CONTROLLED: robots 10 never had a torque"),
+        "{said}"
+    );
+    assert!(
+        said.contains(": completed, but robots 10 never controlled,"),
+        "{said}"
+    );
+    assert_eq!(assert_whole_run(&out, 10), 200);
+    // what the dead agent left in shared memory the world removed at the
+    // end of the run (nothing is cleaned here first)
+    assert_left_nothing(&run);
 }

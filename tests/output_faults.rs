@@ -38,64 +38,6 @@ impl Drop for Cleanup {
     }
 }
 
-/// Rows of a CSV file, each whole.
-fn rows(path: &Path) -> Vec<csv::StringRecord> {
-    let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let n = rd.headers().unwrap().len();
-    rd.records()
-        .map(|r| {
-            let r = r.unwrap_or_else(|e| panic!("{} does not parse: {e}", path.display()));
-            assert_eq!(r.len(), n, "{}: a torn row {r:?}", path.display());
-            r
-        })
-        .collect()
-}
-
-/// The last step of every per-step file of a run folder (h = 0.01), after
-/// checking that each holds steps 0…K once each (the trajectory: whole
-/// steps of `robots` rows). Returns (file, K).
-fn last_steps(out: &Path, robots: usize) -> Vec<(String, i64)> {
-    let step_of_t = |t: &str| (t.parse::<f64>().unwrap() / 0.01).round() as i64;
-    let mut v = Vec::new();
-    for f in ["trajectory.csv", "metrics.csv", "leader.csv", "latency.csv"] {
-        let p = out.join(f);
-        if !p.exists() {
-            continue;
-        }
-        let r = rows(&p);
-        let per = if f == "trajectory.csv" { robots } else { 1 };
-        assert_eq!(r.len() % per, 0, "{f}: a partial step");
-        for (k, chunk) in r.chunks(per).enumerate() {
-            for row in chunk {
-                let s = if f == "latency.csv" {
-                    row[0].parse::<i64>().unwrap()
-                } else {
-                    step_of_t(&row[0])
-                };
-                assert_eq!(s, k as i64, "{f}: step {k} missing or twice: {row:?}");
-            }
-        }
-        v.push((f.to_string(), (r.len() / per) as i64 - 1));
-    }
-    v
-}
-
-/// Asserts that every per-step file ends at the same step, which
-/// `summary.json` names; returns it.
-fn all_end_at_the_summarys_step(out: &Path, robots: usize) -> i64 {
-    let ends = last_steps(out, robots);
-    let s = summary(out);
-    let k = s["last_step"].as_i64().expect("summary.json has last_step");
-    for (f, e) in &ends {
-        assert_eq!(
-            *e, k,
-            "{f} ends at step {e}, summary.json says {k}: {ends:?}"
-        );
-    }
-    assert!(ends.iter().any(|(f, _)| f == "latency.csv"), "{ends:?}");
-    k
-}
-
 fn world_status(cmd: &mut Command) -> (Option<i32>, String) {
     let o = cmd.stdin(Stdio::null()).output().unwrap();
     (
@@ -148,7 +90,7 @@ fn a_second_world_with_force_against_a_live_run_touches_nothing() {
     assert!(stuck.is_empty(), "still running: {stuck:?}");
     let st = procs.wait("world", Duration::from_secs(1)).unwrap();
     assert_eq!(st.code(), Some(0));
-    let k = all_end_at_the_summarys_step(&out, 10);
+    let k = assert_whole_run(&out, 10);
     assert_eq!(k, 6000);
     let s = summary(&out);
     assert_eq!(s["completed"], true);
@@ -179,7 +121,7 @@ fn kill_a_running_world(procs: &mut Procs, run: &str, dir: &Path) -> (PathBuf, i
         wait_unlocked(&out, Duration::from_secs(10)),
         "the write guard did not exit"
     );
-    let k = all_end_at_the_summarys_step(&out, 10);
+    let k = assert_whole_run(&out, 10);
     assert_eq!(summary(&out)["completed"], false);
     assert!(k > 50, "{k}");
     (out, k)
@@ -330,7 +272,7 @@ fn a_full_disk_is_refused_before_the_run_or_stops_it_at_a_whole_step() {
     let stuck = procs.wait_all(Duration::from_secs(30));
     assert!(stuck.is_empty(), "still running: {stuck:?}");
     std::fs::remove_file(disk.0.join("filler")).unwrap();
-    let k = all_end_at_the_summarys_step(&out, 10);
+    let k = assert_whole_run(&out, 10);
     let s = summary(&out);
     assert_eq!(s["completed"], false);
     let e = s["write_error"]

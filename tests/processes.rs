@@ -956,6 +956,9 @@ fn a_stopped_agent_or_leader_is_unresponsive_in_lockstep_and_rejoins_when_contin
     assert!(has("leader_unresponsive", ""), "{ev:?}");
     assert!(has("leader_rejoined", ""), "{ev:?}");
     assert!(!has("agent_lost", "4"), "alive, so not lost: {ev:?}");
+    // and nothing was lost: every file whole, each step once, all ending
+    // at the last step, which summary.json names
+    assert_eq!(assert_whole_run(&out, 10), 12000);
     let stuck = procs.wait_all(Duration::from_secs(20));
     assert!(stuck.is_empty(), "still running: {stuck:?}");
     assert_clean(&run);
@@ -1025,4 +1028,11 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     assert!(st.success());
     assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
     assert_clean(&run);
+}
+
+/// An agent that dies after its hello but before step 0 (issue 13), in
+/// lockstep: see [`dead_after_hello`].
+#[test]
+fn an_agent_dead_after_its_hello_before_step_0_is_lost_and_reported_never_controlled() {
+    dead_after_hello("lockstep");
 }

@@ -323,6 +323,9 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         let d = ((w[1].0 - w[0].0).powi(2) + (w[1].1 - w[0].1).powi(2)).sqrt();
         assert!((d - 0.03).abs() < 1e-3, "leader step of {d} m");
     }
+    // what the killed agent and leader left in shared memory was removed
+    // by the processes that took their places (nothing is cleaned here first)
+    assert_left_nothing(&run);
     // and the flock re-formed — a claim about the law, which holds when
     // the robots were controlled at (almost) every step: on a machine so
     // busy that more than 1 % of the torques missed their deadline (the
@@ -544,6 +547,32 @@ fn loss_costs_the_next_step_nothing(out: &std::path::Path, ev: &[(u64, String, S
             100.0 * share_elsewhere
         );
     }
+    // a dead agent is not waited for to the deadline: its pid is looked at
+    // half-way, and its loss is handled inside the step, before any miss of
+    // it is counted. An agent killed while idle (most of a period: it
+    // answers in well under a millisecond) is lost so at the next step;
+    // one killed after that look is lost at the deadline, with a miss.
+    // (When losses were seen only at the deadline, every one had its miss.)
+    let losses: Vec<&(u64, String, String, String)> =
+        ev.iter().filter(|e| e.1 == "agent_lost").collect();
+    let missed = losses
+        .iter()
+        .filter(|l| {
+            ev.iter()
+                .any(|e| e.1 == "deadline_miss" && e.0 == l.0 && e.2 == l.2)
+        })
+        .count();
+    eprintln!(
+        "{missed} of {} losses had a deadline miss of the lost agent at their step",
+        losses.len()
+    );
+    if losses.len() >= 5 {
+        assert!(
+            2 * missed <= losses.len(),
+            "{missed} of {} losses waited for the deadline",
+            losses.len()
+        );
+    }
 }
 
 /// A torque that misses its step's deadline is not applied late: the robot
@@ -730,7 +759,10 @@ fn three_agents_killed_at_once_in_ch7_become_obstacles_and_take_back_their_robot
             s["processes"]["deadline_miss_rate"]
         );
     }
-    assert_clean(&run);
+    // what the killed agents left in shared memory was removed by those
+    // that took their robots back, and by the world at the end of the run
+    // (nothing is cleaned here first)
+    assert_left_nothing(&run);
 }
 
 #[test]
@@ -778,5 +810,108 @@ fn an_agent_stopped_for_3_s_is_unresponsive_then_rejoins_and_ch7_completes() {
         .as_array()
         .unwrap()
         .is_empty());
+    // and nothing was lost: every file whole, each step once, all ending
+    // at the last step, which summary.json names
+    assert_eq!(assert_whole_run(&out, 10), 1200);
     assert_clean(&run);
+}
+
+/// The run does not start before every agent has answered once (issue 13):
+/// step 0 is a start-up exchange without a realtime deadline. An agent slow
+/// at its first answer (`slow-once`: 300 ms) misses nothing at step 0, its
+/// torque is applied, and the periods count from the end of step 0: the
+/// steps after it are not late for it (when step 1 was due one period after
+/// a step 0 that took 300 ms, steps 1…20 all began over 100 ms late, one
+/// after the other).
+#[test]
+fn an_agent_slow_at_its_first_answer_is_awaited_and_the_steps_after_are_not_late() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let slow = 7u32;
+    let run = unique_run("slow0");
+    let dir = TempDir::new("slow0");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
+    let mut procs = Procs::default();
+    procs.spawn("world", &mut world_cmd(&scen, "realtime", &run, &out));
+    for id in 1..=10u32 {
+        let mut a = agent_cmd(&run, id);
+        if id == slow {
+            a.args(["--misbehave", "slow-once", "--misbehave-from", "0"]);
+        }
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(60))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    // step 0 waited for the slow answer (the run's own figure) …
+    let mut rd = csv::Reader::from_path(out.join("latency.csv")).unwrap();
+    let hdr = rd.headers().unwrap().clone();
+    let col = |name: &str| hdr.iter().position(|h| h == name).unwrap();
+    let (c_late, c_wait, c_missed) = (col("start_late_us"), col("wait_us"), col("missed"));
+    let rows: Vec<(u64, f64, f64, u64)> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .map(|r| {
+            (
+                r[0].parse().unwrap(),
+                r[c_late].parse().unwrap_or(0.0),
+                r[c_wait].parse().unwrap(),
+                r[c_missed].parse().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(rows.len(), 201);
+    let slow_us = agent::SLOW_ONCE.as_micros() as f64;
+    assert_eq!(rows[0].0, 0);
+    assert!(
+        rows[0].2 >= slow_us,
+        "step 0 waited {} µs, not for the slow answer",
+        rows[0].2
+    );
+    // … and missed nothing: no miss at step 0, the torque applied
+    assert_eq!(rows[0].3, 0, "misses at step 0");
+    let ev = events(&out);
+    let at0: Vec<_> = ev.iter().filter(|e| e.0 == 0).collect();
+    assert!(
+        !at0.iter().any(|e| e.1 == "deadline_miss"),
+        "step 0 did not wait for every first answer: {at0:?}"
+    );
+    assert!(
+        !ev.iter().any(
+            |e| e.2 == slow.to_string() && (e.1 == "agent_lost" || e.1 == "agent_unresponsive")
+        ),
+        "the slow agent was taken for lost: {ev:?}"
+    );
+    assert_eq!(s["processes"]["never_controlled"], serde_json::json!([]));
+    // the steps after step 0 began on time (a loaded machine makes a step
+    // late now and then, never half of them by over 100 ms)
+    let late: Vec<(u64, f64)> = rows[1..=20]
+        .iter()
+        .filter(|r| r.1 > 100_000.0)
+        .map(|r| (r.0, r.1))
+        .collect();
+    eprintln!(
+        "step 0 waited {} µs; steps 1..=20 late by over 100 ms: {late:?}; late starts in the run {}",
+        rows[0].2, s["processes"]["late_step_starts"]
+    );
+    assert!(
+        late.len() < 10,
+        "the steps after the slow step 0 began late: {late:?}"
+    );
+    assert_left_nothing(&run);
+}
+
+/// An agent that dies after its hello but before step 0, in realtime: the
+/// start-up exchange sees its pid gone and loses it at step 0, the lost
+/// policy applies, and the run says its robot was never controlled (see
+/// `flock_tests::dead_after_hello`).
+#[test]
+fn an_agent_dead_after_its_hello_before_step_0_is_lost_in_realtime_too() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    dead_after_hello("realtime");
 }

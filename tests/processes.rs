@@ -1036,3 +1036,66 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
 fn an_agent_dead_after_its_hello_before_step_0_is_lost_and_reported_never_controlled() {
     dead_after_hello("lockstep");
 }
+
+/// SIGINT while the start-up exchange waits (step 0 has no deadline: it
+/// waits up to the start-up timeout for every first answer) stops the run
+/// at once after step 0, cleanly. The world is held (SIGSTOP) while agent
+/// 10 comes up, and agent 10 is stopped before the world goes on: the run
+/// begins with it present and silent.
+#[test]
+fn sigint_while_step_0_waits_for_a_first_answer_stops_the_run_after_step_0() {
+    let run = unique_run("int0");
+    let dir = TempDir::new("int0");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
+    let mut procs = Procs::default();
+    procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
+    let trace = |id: u32| dir.path().join(format!("trace-{id}.csv"));
+    let with_trace = |id: u32| {
+        let mut c = agent_cmd(&run, id);
+        c.arg("--trace").arg(trace(id));
+        c
+    };
+    for id in 1..=9u32 {
+        procs.spawn(&format!("agent-{id}"), &mut with_trace(id));
+    }
+    // the agents open their trace file once their ports are made; the
+    // world waits for agent 10 once it has made every service (the
+    // refusals' one last): hold it there
+    assert!(
+        wait_until(Duration::from_secs(60), || (1..=9)
+            .all(|id| trace(id).exists())),
+        "the agents did not come up"
+    );
+    assert!(
+        wait_until(Duration::from_secs(60), || leftovers(&run)
+            .iter()
+            .any(|l| l.starts_with("service ") && l.ends_with("/refused"))),
+        "the world did not make its services"
+    );
+    procs.kill("world", libc::SIGSTOP);
+    procs.spawn("agent-10", &mut with_trace(10));
+    assert!(
+        wait_until(Duration::from_secs(60), || trace(10).exists()),
+        "agent 10 did not come up"
+    );
+    // (its hello may or may not be out: either way it is there and silent)
+    std::thread::sleep(Duration::from_millis(300));
+    procs.kill("agent-10", libc::SIGSTOP);
+    procs.kill("world", libc::SIGCONT);
+    // step 0 waits for agent 10 (up to the 60 s start-up timeout)
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(procs.get("world").try_wait().unwrap().is_none());
+    procs.kill("world", libc::SIGINT);
+    let st = procs.wait("world", Duration::from_secs(20));
+    procs.kill("agent-10", libc::SIGCONT);
+    let st = st.expect("the world stops at once, not after the start-up timeout");
+    assert!(st.success(), "{st:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], false);
+    assert_eq!(assert_whole_run(&out, 10), 0, "it stops after step 0");
+    assert_eq!(s["processes"]["never_controlled"], serde_json::json!([10]));
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    assert_clean(&run);
+}

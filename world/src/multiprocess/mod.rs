@@ -505,7 +505,7 @@ impl Controllers for MultiProcess {
         let mut last_check = Instant::now();
         while !self.take_leader(w, k)? && self.leader_alive {
             let now = Instant::now();
-            if now >= deadline {
+            if now >= deadline || self.interrupted() {
                 break;
             }
             self.ports
@@ -643,7 +643,7 @@ impl MultiProcess {
                     break;
                 }
             }
-            if deadline.is_none() && step_began.elapsed() > patience {
+            if deadline.is_none() && (step_began.elapsed() > patience || self.interrupted()) {
                 // alive but silent (stopped, or answering nonsense): go on
                 break;
             }

@@ -35,6 +35,13 @@ impl MultiProcess {
         }
     }
 
+    /// A stop was asked for (SIGINT, SIGTERM) while the start-up exchange
+    /// waits: it ends at once, the run stops after step 0, as after any
+    /// step (later steps are bounded by their deadline or answer timeout).
+    pub(super) fn interrupted(&self) -> bool {
+        self.starting() && flock_transport::signal::requested()
+    }
+
     /// During start-up only: an agent (or the leader) that has not told its
     /// pid yet is gone when its node is among the run's dead ones or its
     /// ports are no longer there. The listing also removes what the dead
@@ -79,7 +86,7 @@ impl MultiProcess {
     /// policy applies until it answers, as for one stopped later): its
     /// robot is not left to a torque nobody computed.
     pub(super) fn end_startup(&mut self, w: &World) {
-        if !self.starting() {
+        if !self.starting() || self.interrupted() {
             return;
         }
         let silent: Vec<usize> = (0..self.agents.len())

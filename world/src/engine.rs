@@ -164,7 +164,10 @@ impl World {
     pub fn new(scenario: Scenario) -> Self {
         let robots = scenario.initial.clone();
         let n = robots.len();
-        let leader = scenario.leader.map(|l| l.state_at(0.0, scenario.params.d));
+        let leader = scenario
+            .leader
+            .as_ref()
+            .map(|l| l.state_at(0.0, scenario.params.d));
         World {
             k: 0,
             active: vec![true; n],
@@ -214,8 +217,8 @@ impl World {
     }
 
     /// The leader's profile, for whoever computes the leader in-process.
-    pub fn leader_profile(&self) -> Option<LeaderProfile> {
-        self.scenario.leader
+    pub fn leader_profile(&self) -> Option<&LeaderProfile> {
+        self.scenario.leader.as_ref()
     }
 
     /// Sets the leader's state at t_k (from the leader process, or from the
@@ -536,7 +539,7 @@ impl World {
     ) -> Vec<RobotState> {
         let sc = &self.scenario;
         let d = sc.params.d;
-        let leader = sc.leader.map(|l| l.state_at(t, d));
+        let leader = sc.leader.as_ref().map(|l| l.state_at(t, d));
         let broadcast = match sc.algorithm {
             Algorithm::Obstacle => leader.map(|l| l.p),
             _ => None,

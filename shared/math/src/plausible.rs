@@ -154,10 +154,15 @@ pub fn check(file: &ScenarioFile) -> Result<(), Invalid> {
         .filter(|(_, o)| finite(o.centre) && o.radius.is_finite() && o.radius > 0.0)
         .collect();
     if let Some(l) = &file.leader {
-        heading("leader.theta".into(), l.theta)?;
-        if finite(l.p) {
+        if let Some(t) = l.theta {
+            heading("leader.theta".into(), t)?;
+        }
+        let start =
+            l.p.map(|p| p.0)
+                .or(l.waypoints.as_ref().and_then(|w| w.first()).map(|p| p.0));
+        if let Some(p) = start.filter(|&p| finite(p)) {
             for &(k, o) in &obstacles {
-                let c = o.clearance(l.p);
+                let c = o.clearance(p);
                 if c < 0.0 {
                     return Err(Invalid::new(
                         "leader.p",

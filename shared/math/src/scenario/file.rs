@@ -2,9 +2,9 @@
 //! parameter named as in SPEC.md; unknown keys refused), before it is
 //! validated into a [`super::Scenario`].
 
+use super::leader_cfg::LeaderCfg;
 use crate::beta::{BetaVelocity, Obstacle};
 use crate::control::{Algorithm, Gains};
-use crate::leader::LeaderSpec;
 use crate::metrics::ConnectivityMeasure;
 use crate::params::RobotParams;
 use crate::potential::{Apf1Argument, Apf2Bound};
@@ -63,7 +63,7 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub random: Option<RandomCfg>,
     #[serde(default)]
-    pub leader: Option<LeaderSpec>,
+    pub leader: Option<LeaderCfg>,
     #[serde(default)]
     pub obstacles: Vec<Obstacle>,
     #[serde(default)]

@@ -129,10 +129,7 @@ fn key_at(t: &toml_edit::Table, path: &str, at: usize) -> Option<String> {
                 let from = ks.as_ref().or(vs.as_ref()).map(|s| s.start);
                 let to = vs.as_ref().or(ks.as_ref()).map(|s| s.end);
                 if contains(from, to, at) {
-                    if let toml_edit::Value::InlineTable(it) = v {
-                        return Some(key_at_inline(it, &p, at).unwrap_or(p));
-                    }
-                    return Some(p);
+                    return Some(key_in_value(v, p, at));
                 }
             }
             Item::Table(sub) => {
@@ -164,6 +161,27 @@ fn key_at(t: &toml_edit::Table, path: &str, at: usize) -> Option<String> {
     None
 }
 
+/// The deepest key at byte `at` within value `v` at path `p`: into inline
+/// tables, and into the elements of arrays (`segments[1].until`).
+fn key_in_value(v: &toml_edit::Value, p: String, at: usize) -> String {
+    use toml_edit::Value;
+    match v {
+        Value::InlineTable(it) => key_at_inline(it, &p, at).unwrap_or(p),
+        Value::Array(a) => {
+            for (i, e) in a.iter().enumerate() {
+                let s = e.span();
+                if contains(s.as_ref().map(|s| s.start), s.as_ref().map(|s| s.end), at)
+                    && matches!(e, Value::InlineTable(_) | Value::Array(_))
+                {
+                    return key_in_value(e, format!("{p}[{i}]"), at);
+                }
+            }
+            p
+        }
+        _ => p,
+    }
+}
+
 fn key_at_inline(t: &toml_edit::InlineTable, path: &str, at: usize) -> Option<String> {
     for (name, v) in t.iter() {
         let p = join_key(path, name);
@@ -172,10 +190,7 @@ fn key_at_inline(t: &toml_edit::InlineTable, path: &str, at: usize) -> Option<St
         let from = ks.as_ref().or(vs.as_ref()).map(|s| s.start);
         let to = vs.as_ref().or(ks.as_ref()).map(|s| s.end);
         if contains(from, to, at) {
-            if let toml_edit::Value::InlineTable(it) = v {
-                return Some(key_at_inline(it, &p, at).unwrap_or(p));
-            }
-            return Some(p);
+            return Some(key_in_value(v, p, at));
         }
     }
     None
@@ -224,11 +239,9 @@ pub fn locate(text: &str, key: &str) -> Option<usize> {
     let doc = ImDocument::parse(text).ok()?;
     let mut table: &toml_edit::Table = doc.as_table();
     let mut best: Option<usize> = None;
-    for seg in key.split('.') {
-        let (name, sel) = match seg.find('[') {
-            Some(p) => (&seg[..p], Some(seg[p + 1..].trim_end_matches(']'))),
-            None => (seg, None),
-        };
+    let segs: Vec<&str> = key.split('.').collect();
+    for (depth, seg) in segs.iter().enumerate() {
+        let (name, sel) = split_selector(seg);
         if let Some(k) = table.key(name) {
             best = k.span().map(|s| s.start).or(best);
         }
@@ -254,13 +267,47 @@ pub fn locate(text: &str, key: &str) -> Option<usize> {
                 table = t;
             }
             (Item::Value(v), _) => {
-                if let Some(s) = v.span() {
-                    best = Some(s.start);
-                }
+                best = value_start(v, sel, &segs[depth + 1..]).or(best);
                 break;
             }
             _ => break,
         }
     }
     best.map(|b| line_col(text, b).0)
+}
+
+/// `name[sel]` into its name and selector.
+fn split_selector(seg: &str) -> (&str, Option<&str>) {
+    match seg.find('[') {
+        Some(p) => (&seg[..p], Some(seg[p + 1..].trim_end_matches(']'))),
+        None => (seg, None),
+    }
+}
+
+/// Where the deepest part of `rest` is within a value: an element of an
+/// inline array (`segments[2]`), a key of an inline table (`.until`).
+fn value_start(v: &toml_edit::Value, sel: Option<&str>, rest: &[&str]) -> Option<usize> {
+    use toml_edit::Value;
+    let here = v.span().map(|s| s.start);
+    let v = match (v, sel) {
+        (Value::Array(a), Some(i)) => match a.get(i.parse().ok()?) {
+            Some(e) => e,
+            None => return here,
+        },
+        _ => v,
+    };
+    let at = v.span().map(|s| s.start).or(here);
+    match (v, rest.split_first()) {
+        (Value::InlineTable(t), Some((seg, more))) => {
+            let (name, sel) = split_selector(seg);
+            match t.get(name) {
+                Some(inner) => {
+                    let key = t.key(name).and_then(|k| k.span()).map(|s| s.start);
+                    value_start(inner, sel, more).or(key).or(at)
+                }
+                None => at,
+            }
+        }
+        _ => at,
+    }
 }

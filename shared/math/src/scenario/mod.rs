@@ -9,11 +9,13 @@
 //! [`Scenario::from_str`].
 
 mod file;
+mod leader_cfg;
 mod locate;
 mod robots;
 mod validate;
 
 pub use file::*;
+pub use leader_cfg::{CircleCfg, Direction, LeaderCfg, Point, SegmentCfg, MAX_TIME};
 pub use locate::locate;
 use locate::{anchor_line, error_key, line_col};
 pub use validate::Invalid;
@@ -132,7 +134,7 @@ impl Scenario {
                 self.r_s
             ));
         }
-        if let Some(l) = self.leader {
+        if let Some(l) = &self.leader {
             let p0 = l.state_at(0.0, self.params.d).p;
             if !pts.iter().any(|q| crate::grid::dist(*q, p0) < self.r_s) {
                 return Some(format!(

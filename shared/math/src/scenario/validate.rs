@@ -7,7 +7,7 @@ use super::robots::{initial_configuration, initial_states, robot_inits};
 use super::Scenario;
 use crate::beta::Obstacle;
 use crate::control::{Gains, Law};
-use crate::leader::{LeaderProfile, LeaderSpec};
+use crate::leader::LeaderProfile;
 use crate::params::RobotParams;
 use crate::potential::Apf;
 
@@ -184,10 +184,10 @@ fn body_within_sensing(file: &ScenarioFile) -> Result<(), Invalid> {
     Ok(())
 }
 
-/// `[leader]`: present exactly when the algorithm has one; finite, within
-/// the coordinate bound and the divergence guard (the flock follows it).
-fn leader(file: &ScenarioFile) -> Result<Option<LeaderSpec>, Invalid> {
-    let l = match (file.algorithm.has_leader(), file.leader) {
+/// `[leader]`: present exactly when the algorithm has one; its profile
+/// (see [`super::LeaderCfg::resolve`]).
+fn leader(file: &ScenarioFile) -> Result<Option<LeaderProfile>, Invalid> {
+    let l = match (file.algorithm.has_leader(), &file.leader) {
         (true, None) => {
             return bad(
                 "leader",
@@ -203,25 +203,7 @@ fn leader(file: &ScenarioFile) -> Result<Option<LeaderSpec>, Invalid> {
         (_, None) => return Ok(None),
         (_, Some(l)) => l,
     };
-    for (k, v) in [
-        ("leader.p", l.p[0]),
-        ("leader.p", l.p[1]),
-        ("leader.theta", l.theta),
-        ("leader.v", l.v),
-        ("leader.omega", l.omega),
-    ] {
-        finite(k, v)?;
-    }
-    if !(l.p[0].abs() <= MAX_COORDINATE && l.p[1].abs() <= MAX_COORDINATE) {
-        return bad("leader.p", format!("beyond ±{MAX_COORDINATE:e} m"));
-    }
-    within_guard(
-        &file.guard,
-        [l.v, l.omega],
-        ["leader.v", "leader.omega"],
-        ["|v|", "|ω|"],
-    )?;
-    Ok(Some(l))
+    l.resolve(&file.guard, file.robot.d).map(Some)
 }
 
 /// A speed and a yaw rate (of a robot's or the leader's start) within the
@@ -301,7 +283,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
     let initial = initial_states(&file, &inits)?;
     let leader = leader(&file)?;
     obstacles(&file.obstacles)?;
-    initial_configuration(&file, &inits, &initial, leader)?;
+    initial_configuration(&file, &inits, &initial, leader.as_ref().map(|l| l.start()))?;
     let p = file.robot;
     let law = Law {
         apf,
@@ -329,7 +311,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
         guard: file.guard,
         ids: inits.iter().map(|r| r.id).collect(),
         initial,
-        leader: leader.map(LeaderProfile::Constant),
+        leader,
         obstacles: file.obstacles.clone(),
         file,
     })

@@ -9,11 +9,17 @@ fn lockstep_matches_in_process(name: &str) {
 }
 
 fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
+    lockstep_of_matches_in_process(name, &scenario(name), world_args);
+}
+
+/// The lockstep run of the scenario file `scen` (named `name` in messages)
+/// equals its in-process run.
+fn lockstep_of_matches_in_process(name: &str, scen: &std::path::Path, world_args: &[&str]) {
     let run = unique_run(name);
     let dir = TempDir::new(name);
     let (mp, ip) = (dir.path().join("mp"), dir.path().join("ip"));
     std::fs::create_dir_all(&ip).unwrap();
-    let scen = scenario(name);
+    let scen = scen.to_path_buf();
     let mut procs = Procs::default();
     start_flock_with(&mut procs, &scen, "lockstep", &run, &mp, world_args);
     let st = procs
@@ -161,6 +167,31 @@ fn lockstep_equals_in_process_ch5() {
 #[test]
 fn lockstep_equals_in_process_ch6() {
     lockstep_matches_in_process("thesis-ch6.toml");
+}
+
+/// A leader process playing a piecewise profile (issue 18), a segment
+/// boundary every second of a 3 s run: lockstep equals in-process.
+#[test]
+fn lockstep_equals_in_process_with_a_piecewise_leader() {
+    let dir = TempDir::new("piecewise-leader");
+    let text = std::fs::read_to_string(scenario("thesis-ch6.toml")).unwrap();
+    let (a, b) = (
+        text.find("v = 3.0\nomega = -0.3").unwrap(),
+        text.find("# Initial states").unwrap(),
+    );
+    let text = format!(
+        "{}segments = [\n  {{ until = 1.0, v = 3.0, omega = 0.0 }},\n  {{ until = 2.0, v = 1.0, omega = 0.8 }},\n  {{ v = 2.0, omega = -0.5 }},\n]\n\n{}",
+        &text[..a],
+        &text[b..]
+    )
+    .replace("duration = 20.0", "duration = 3.0");
+    let scen = dir.path().join("ch6-piecewise.toml");
+    std::fs::write(&scen, &text).unwrap();
+    // the profile is in play: the leader's v changes at the boundaries
+    let sc = flock_transport::load_scenario(&scen).unwrap();
+    let l = sc.leader.as_ref().unwrap();
+    assert_eq!(l.state_at(1.5, sc.params.d).omega, 0.8);
+    lockstep_of_matches_in_process("ch6-piecewise", &scen, &[]);
 }
 
 #[test]

@@ -212,7 +212,7 @@ mod tests {
         let o = Options::from_scenario(&path, None, w, false).unwrap();
         let sc = flock_transport::load_scenario(&path).unwrap();
         assert_eq!(o.run.as_str(), "thesis-ch6");
-        assert_eq!(Some(o.profile), sc.leader);
+        assert_eq!(Some(&o.profile), sc.leader.as_ref());
         assert_eq!(o.d, sc.params.d);
         assert_eq!((o.wait_world, o.wait_again), (w, false));
         // the scenario's [leader] as written: p, θ, v, ω
@@ -230,5 +230,30 @@ mod tests {
         let e =
             Options::from_scenario(Path::new("/nonexistent/l.toml"), None, w, false).unwrap_err();
         assert!(e.contains("l.toml"), "{e}");
+    }
+
+    #[test]
+    fn a_waypoint_leader_replies_with_the_present_segments_velocity() {
+        let w = Duration::from_secs(5);
+        let o = Options::from_scenario(&scenario("leader-waypoints.toml"), None, w, false).unwrap();
+        let LeaderProfile::Piecewise(pw) = &o.profile else {
+            panic!("{:?}", o.profile)
+        };
+        // straight at the speed, turning in place at the turn rate, and at
+        // rest on the last waypoint after the last segment
+        let mut from = 0.0;
+        for s in &pw.segments {
+            let mid = 0.5 * (from + s.until);
+            let m = reply(&o.profile, o.d, &request(1, mid));
+            assert_eq!((m.state.v, m.state.omega), (s.v, s.omega), "at {mid}");
+            assert!(s.v == 2.0 && s.omega == 0.0 || s.v == 0.0 && s.omega.abs() == 0.5);
+            from = s.until;
+        }
+        let end = reply(&o.profile, o.d, &request(3500, 35.0)).state;
+        assert_eq!((end.v, end.omega), (0.0, 0.0));
+        assert!(
+            (end.p[0] - 12.0).abs() < 1e-9 && (end.p[1] + 6.0).abs() < 1e-9,
+            "{end:?}"
+        );
     }
 }

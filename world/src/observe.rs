@@ -39,6 +39,7 @@ impl Observer {
                 algorithm: sc.algorithm.number(),
                 mode: mode.to_string(),
                 robots: world.n(),
+                leader_profile: sc.leader.clone(),
                 steps_logged: 0,
                 t_end: 0.0,
                 completed: false,

@@ -123,4 +123,11 @@ fn the_waypoint_scenario_ends_on_its_last_waypoint_with_the_flock() {
     // the leader rests on the last waypoint, the flock around it
     assert!(dist(e.leader, [12.0, -6.0]) < 1e-6, "{:?}", e.leader);
     assert_follows(&e, "waypoints");
+    // summary.json records the profile, planned into its segments
+    let j = serde_json::to_value(&e.summary).unwrap();
+    let l = &j["leader_profile"];
+    assert_eq!(l["kind"], "piecewise");
+    assert_eq!(l["p"], serde_json::json!([3.5, 2.5]));
+    let segs = l["segments"].as_array().unwrap();
+    assert_eq!(segs.iter().filter(|s| s["v"] == 2.0).count(), 3, "{segs:?}");
 }

@@ -19,8 +19,9 @@ pub struct LeaderSpec {
 }
 
 /// One piece of a piecewise-constant profile: (v, ω) held until `until`
-/// (absolute time \[s\]; `f64::INFINITY` for an open last segment).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// (absolute time \[s\]; `f64::INFINITY` for an open last segment, which
+/// JSON writes as `null`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Segment {
     pub until: f64,
     pub v: f64,
@@ -30,7 +31,7 @@ pub struct Segment {
 /// A piecewise-constant pseudo-velocity: segment i holds (v_i, ω_i) over
 /// [until_{i−1}, until_i) (until_{−1} = 0); after the last finite segment
 /// the leader rests (v = ω = 0) where it stopped.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Piecewise {
     /// p_0(0) \[m\] and θ_0(0) \[rad\].
     pub p: [f64; 2],
@@ -41,7 +42,9 @@ pub struct Piecewise {
 
 /// The leader's motion: a constant v_p,0 (also a circle: ω = v / r), or
 /// piecewise-constant (also waypoints, planned into segments).
-#[derive(Debug, Clone, PartialEq)]
+/// Serialized (summary.json `leader_profile`) with its `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum LeaderProfile {
     Constant(LeaderSpec),
     Piecewise(Piecewise),

@@ -158,6 +158,10 @@ pub struct Summary {
     pub algorithm: u32,
     pub mode: String,
     pub robots: usize,
+    /// The leader's profile as resolved from the scenario's `[leader]`
+    /// (`kind` `constant` or `piecewise`; waypoints as their segments).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leader_profile: Option<flock::leader::LeaderProfile>,
     /// Number of steps logged (t_0 … t_last).
     pub steps_logged: u64,
     pub t_end: f64,

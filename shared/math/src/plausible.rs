@@ -154,26 +154,7 @@ pub fn check(file: &ScenarioFile) -> Result<(), Invalid> {
         .filter(|(_, o)| finite(o.centre) && o.radius.is_finite() && o.radius > 0.0)
         .collect();
     if let Some(l) = &file.leader {
-        if let Some(t) = l.theta {
-            heading("leader.theta".into(), t)?;
-        }
-        let start =
-            l.p.map(|p| p.0)
-                .or(l.waypoints.as_ref().and_then(|w| w.first()).map(|p| p.0));
-        if let Some(p) = start.filter(|&p| finite(p)) {
-            for &(k, o) in &obstacles {
-                let c = o.clearance(p);
-                if c < 0.0 {
-                    return Err(Invalid::new(
-                        "leader.p",
-                        format!(
-                            "the leader starts inside obstacle {k} (centre ({}, {}), radius {}): the flock would follow it into the obstacle",
-                            o.centre[0], o.centre[1], o.radius
-                        ),
-                    ));
-                }
-            }
-        }
+        leader_start(l, &obstacles, heading)?;
     }
     // identical or overlapping obstacles: each makes its own β-agent, so
     // an overlap is not one bigger obstacle but two pushing at once
@@ -190,6 +171,37 @@ pub fn check(file: &ScenarioFile) -> Result<(), Invalid> {
                     )
                 };
                 return Err(Invalid::new(format!("obstacles[{j}].centre"), what));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The leader's start heading and position (`p`, or the first waypoint):
+/// a plausible heading, outside every obstacle.
+fn leader_start(
+    l: &crate::scenario::LeaderCfg,
+    obstacles: &[(usize, &crate::beta::Obstacle)],
+    heading: impl Fn(String, f64) -> Result<(), Invalid>,
+) -> Result<(), Invalid> {
+    let finite = |c: [f64; 2]| c[0].is_finite() && c[1].is_finite();
+    if let Some(t) = l.theta {
+        heading("leader.theta".into(), t)?;
+    }
+    let start =
+        l.p.map(|p| p.0)
+            .or(l.waypoints.as_ref().and_then(|w| w.first()).map(|p| p.0));
+    if let Some(p) = start.filter(|&p| finite(p)) {
+        for &(k, o) in obstacles {
+            let c = o.clearance(p);
+            if c < 0.0 {
+                return Err(Invalid::new(
+                    "leader.p",
+                    format!(
+                        "the leader starts inside obstacle {k} (centre ({}, {}), radius {}): the flock would follow it into the obstacle",
+                        o.centre[0], o.centre[1], o.radius
+                    ),
+                ));
             }
         }
     }

@@ -203,7 +203,11 @@ impl LeaderCfg {
             None => (pts[1][1] - pts[0][1]).atan2(pts[1][0] - pts[0][0]),
         };
         let pw = plan_waypoints(&pts, theta, speed, turn_rate, d);
-        if pw.segments.last().is_some_and(|s| !(s.until <= MAX_TIME)) {
+        if pw
+            .segments
+            .last()
+            .is_some_and(|s| !s.until.is_finite() || s.until > MAX_TIME)
+        {
             return bad(
                 "leader.waypoints",
                 format!("the path takes longer than {MAX_TIME:e} s"),

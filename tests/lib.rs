@@ -3,6 +3,7 @@
 //! (by pid) and checks that no iceoryx2 resource of the run is left.
 
 use flock_transport::RunName;
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
@@ -184,6 +185,20 @@ impl Procs {
         }
     }
 
+    /// What `label`, started with a piped stderr, wrote there (read to its
+    /// end: call it once the process has exited).
+    pub fn stderr_of(&mut self, label: &str) -> String {
+        use std::io::Read;
+        let mut err = String::new();
+        self.get(label)
+            .stderr
+            .take()
+            .expect("a piped stderr")
+            .read_to_string(&mut err)
+            .expect("stderr reads");
+        err
+    }
+
     pub fn kill_all(&mut self) {
         for (_, c) in &mut self.list {
             if c.try_wait().ok().flatten().is_none() {
@@ -223,6 +238,14 @@ pub fn wait_until(timeout: Duration, mut f: impl FnMut() -> bool) -> bool {
         std::thread::sleep(Duration::from_millis(10));
     }
     f()
+}
+
+/// Waits up to `timeout` until the file at `path` has more than `bytes`
+/// (a run's trajectory: the run has got going).
+pub fn wait_for_bytes(path: &Path, bytes: u64, timeout: Duration) -> bool {
+    wait_until(timeout, || {
+        std::fs::metadata(path).is_ok_and(|m| m.len() > bytes)
+    })
 }
 
 /// Whether nothing holds the lock of output folder `out` (flock(2) of its
@@ -325,16 +348,59 @@ pub fn start_flock_with(
     out: &Path,
     world_args: &[&str],
 ) {
+    start_flock_each(procs, scenario, mode, run, out, world_args, |_, _| {});
+}
+
+/// [`start_flock_with`], each agent's command first given to `agent` with
+/// its robot id (extra options for some: a trace, a misbehaviour); returns
+/// the world's pid.
+pub fn start_flock_each(
+    procs: &mut Procs,
+    scenario: &Path,
+    mode: &str,
+    run: &str,
+    out: &Path,
+    world_args: &[&str],
+    agent: impl Fn(u32, &mut Command),
+) -> u32 {
     let sc = flock_transport::load_scenario(scenario).expect("scenario");
-    procs.spawn(
+    let world = procs.spawn(
         "world",
         world_cmd(scenario, mode, run, out).args(world_args),
     );
     if sc.leader.is_some() {
         procs.spawn("leader", &mut leader_cmd(run, scenario));
     }
-    for id in &sc.ids {
-        procs.spawn(&format!("agent-{id}"), &mut agent_cmd(run, *id));
+    for &id in &sc.ids {
+        let mut a = agent_cmd(run, id);
+        agent(id, &mut a);
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    world
+}
+
+/// What most process tests set up first: a unique run name, a scratch
+/// folder (removed on drop) holding the shipped scenario `name` cut to
+/// `seconds`, and the run's output folder in it.
+pub struct Setup {
+    pub run: String,
+    pub dir: TempDir,
+    pub out: PathBuf,
+    pub scen: PathBuf,
+}
+
+impl Setup {
+    pub fn new(tag: &str, name: &str, seconds: f64) -> Self {
+        let run = unique_run(tag);
+        let dir = TempDir::new(tag);
+        let out = dir.path().join("out");
+        let scen = with_duration(name, seconds, dir.path());
+        Setup {
+            run,
+            dir,
+            out,
+            scen,
+        }
     }
 }
 
@@ -346,19 +412,22 @@ pub fn summary(out: &Path) -> serde_json::Value {
 /// Runs a scenario in-process (through the library) into `out`.
 pub fn in_process(scenario: &Path, out: &Path) -> world::observe::Summary {
     let sc = flock_transport::load_scenario(scenario).expect("scenario");
+    run_with(sc, &mut world::InProcess, out)
+}
+
+/// Runs `sc` through the library into `out`, the torques from `ctl` (the
+/// in-process engine, or one that changes some of its torques).
+pub fn run_with(
+    sc: flock::Scenario,
+    ctl: &mut dyn world::Controllers,
+    out: &Path,
+) -> world::observe::Summary {
     let w = world::World::new(sc);
     let mut o = world::output::RunOutput::create(out, &w, world::output::LogOptions::default())
         .expect("output");
-    world::run(
-        w,
-        &mut world::InProcess,
-        &mut o,
-        "in-process",
-        &mut (),
-        &|| false,
-    )
-    .expect("in-process run")
-    .summary
+    world::run(w, ctl, &mut o, "in-process", &mut (), &|| false)
+        .expect("in-process run")
+        .summary
 }
 
 /// The in-process engine replaying what a multi-process run reports: the
@@ -423,19 +492,8 @@ pub fn replay(scenario: &std::path::Path, run_out: &std::path::Path, out: &std::
         Err(_) => Vec::new(),
     };
     std::fs::create_dir_all(out).unwrap();
-    let w = world::World::new(sc);
-    let mut o =
-        world::output::RunOutput::create(out, &w, world::output::LogOptions::default()).unwrap();
-    let r = world::run(
-        w,
-        &mut Replay { leader, held },
-        &mut o,
-        "in-process",
-        &mut (),
-        &|| false,
-    )
-    .unwrap();
-    assert!(r.summary.completed);
+    let s = run_with(sc, &mut Replay { leader, held }, out);
+    assert!(s.completed);
 }
 
 /// A run's `events.csv` as (step, kind, robot, detail) rows.
@@ -448,4 +506,147 @@ pub fn events(out: &Path) -> Vec<(u64, String, String, String)> {
             (r[0].parse().unwrap(), field(2), field(3), field(4))
         })
         .collect()
+}
+
+/// Rows of a CSV file, each whole.
+pub fn whole_rows(path: &Path) -> Vec<csv::StringRecord> {
+    let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let n = rd.headers().unwrap().len();
+    rd.records()
+        .map(|r| {
+            let r = r.unwrap_or_else(|e| panic!("{} does not parse: {e}", path.display()));
+            assert_eq!(r.len(), n, "{}: a torn row {r:?}", path.display());
+            r
+        })
+        .collect()
+}
+
+/// The last step of every per-step file of a run folder (h = 0.01), after
+/// checking that each holds steps 0…K once each (the trajectory: whole
+/// steps of `robots` rows). Returns (file, K).
+pub fn last_steps(out: &Path, robots: usize) -> Vec<(String, i64)> {
+    let step_of_t = |t: &str| (t.parse::<f64>().unwrap() / 0.01).round() as i64;
+    let mut v = Vec::new();
+    for f in ["trajectory.csv", "metrics.csv", "leader.csv", "latency.csv"] {
+        let p = out.join(f);
+        if !p.exists() {
+            continue;
+        }
+        let r = whole_rows(&p);
+        let per = if f == "trajectory.csv" { robots } else { 1 };
+        assert_eq!(r.len() % per, 0, "{f}: a partial step");
+        for (k, chunk) in r.chunks(per).enumerate() {
+            for row in chunk {
+                let s = if f == "latency.csv" {
+                    row[0].parse::<i64>().unwrap()
+                } else {
+                    step_of_t(&row[0])
+                };
+                assert_eq!(s, k as i64, "{f}: step {k} missing or twice: {row:?}");
+            }
+        }
+        v.push((f.to_string(), (r.len() / per) as i64 - 1));
+    }
+    v
+}
+
+/// Asserts that nothing of a multi-process run's files was lost: every
+/// per-step file (trajectory, metrics, leader, latency) parses, holds each
+/// step 0…K once (whole steps of `robots` rows in the trajectory), and ends
+/// at the step K that `summary.json` names; returns K.
+pub fn assert_whole_run(out: &Path, robots: usize) -> i64 {
+    let ends = last_steps(out, robots);
+    let s = summary(out);
+    let k = s["last_step"].as_i64().expect("summary.json has last_step");
+    for (f, e) in &ends {
+        assert_eq!(
+            *e, k,
+            "{f} ends at step {e}, summary.json says {k}: {ends:?}"
+        );
+    }
+    assert!(ends.iter().any(|(f, _)| f == "latency.csv"), "{ends:?}");
+    k
+}
+
+/// An agent that dies after its hello but before step 0 (issue 13), in
+/// `mode` (`lockstep` or `realtime`): the run starts (the agent was there), the agent is lost at step 0 with an
+/// `agent_lost` event, the lost policy applies to its robot from step 0 on,
+/// and the run does not pass for one with every robot controlled: the
+/// summary lists the robot as never controlled and the printed summary
+/// says so.
+pub fn dead_after_hello(mode: &str) {
+    let dead = 10u32;
+    let run = unique_run("hello0");
+    let dir = TempDir::new("hello0");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
+    let mut procs = Procs::default();
+    // the world as a user starts it (not --quiet): what it prints is read
+    let mut w = Command::new(&bins().world);
+    w.arg("run")
+        .arg(&scen)
+        .args(["--mode", mode, "--run", &run, "--force"])
+        .args(["--startup-timeout", "60", "--lost", "coast", "--out"])
+        .arg(&out)
+        .stdout(Stdio::piped());
+    procs.spawn("world", &mut w);
+    for id in 1..=10u32 {
+        let mut a = agent_cmd(&run, id);
+        if id == dead {
+            a.args(["--misbehave", "exit-after-hello"]);
+        }
+        procs.spawn(&format!("agent-{id}"), &mut a);
+    }
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    let mut said = String::new();
+    procs
+        .get("world")
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut said)
+        .unwrap();
+    assert!(st.success(), "{st:?}\n{said}");
+    let st = procs
+        .wait(&format!("agent-{dead}"), Duration::from_secs(20))
+        .expect("the agent exited after its hello");
+    assert_eq!(st.code(), Some(1));
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    let ev = events(&out);
+    let lost: Vec<_> = ev.iter().filter(|e| e.1 == "agent_lost").collect();
+    assert_eq!(lost.len(), 1, "{ev:?}");
+    assert_eq!((lost[0].0, lost[0].2.as_str()), (0, "10"), "{ev:?}");
+    assert!(lost[0].3.contains("robot coast"), "{lost:?}");
+    // the policy from step 0 on: no torque on robot 10 at any step
+    let mut rd = csv::Reader::from_path(out.join("trajectory.csv")).unwrap();
+    let r10: Vec<csv::StringRecord> = rd
+        .records()
+        .map(|r| r.unwrap())
+        .filter(|r| r[1] == *dead.to_string())
+        .collect();
+    assert_eq!(r10.len(), 201);
+    assert!(
+        r10.iter().all(|r| &r[7] == "0.0" && &r[8] == "0.0"),
+        "robot {dead} had a torque: {:?}",
+        r10.iter().find(|r| &r[7] != "0.0")
+    );
+    // it says so: in summary.json and in what the world printed
+    assert_eq!(s["processes"]["never_controlled"], serde_json::json!([10]));
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert!(
+        said.contains("NOT CONTROLLED: robots 10 never had a torque"),
+        "{said}"
+    );
+    assert!(
+        said.contains(": completed, but robots 10 never controlled,"),
+        "{said}"
+    );
+    assert_eq!(assert_whole_run(&out, 10), 200);
+    // what the dead agent left in shared memory the world removed at the
+    // end of the run (nothing is cleaned here first)
+    assert_left_nothing(&run);
 }

@@ -9,11 +9,17 @@ fn lockstep_matches_in_process(name: &str) {
 }
 
 fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
+    lockstep_of_matches_in_process(name, &scenario(name), world_args);
+}
+
+/// The lockstep run of the scenario file `scen` (named `name` in messages)
+/// equals its in-process run.
+fn lockstep_of_matches_in_process(name: &str, scen: &std::path::Path, world_args: &[&str]) {
     let run = unique_run(name);
     let dir = TempDir::new(name);
     let (mp, ip) = (dir.path().join("mp"), dir.path().join("ip"));
     std::fs::create_dir_all(&ip).unwrap();
-    let scen = scenario(name);
+    let scen = scen.to_path_buf();
     let mut procs = Procs::default();
     start_flock_with(&mut procs, &scen, "lockstep", &run, &mp, world_args);
     let st = procs
@@ -161,6 +167,31 @@ fn lockstep_equals_in_process_ch5() {
 #[test]
 fn lockstep_equals_in_process_ch6() {
     lockstep_matches_in_process("thesis-ch6.toml");
+}
+
+/// A leader process playing a piecewise profile (issue 18), a segment
+/// boundary every second of a 3 s run: lockstep equals in-process.
+#[test]
+fn lockstep_equals_in_process_with_a_piecewise_leader() {
+    let dir = TempDir::new("piecewise-leader");
+    let text = std::fs::read_to_string(scenario("thesis-ch6.toml")).unwrap();
+    let (a, b) = (
+        text.find("v = 3.0\nomega = -0.3").unwrap(),
+        text.find("# Initial states").unwrap(),
+    );
+    let text = format!(
+        "{}segments = [\n  {{ until = 1.0, v = 3.0, omega = 0.0 }},\n  {{ until = 2.0, v = 1.0, omega = 0.8 }},\n  {{ v = 2.0, omega = -0.5 }},\n]\n\n{}",
+        &text[..a],
+        &text[b..]
+    )
+    .replace("duration = 20.0", "duration = 3.0");
+    let scen = dir.path().join("ch6-piecewise.toml");
+    std::fs::write(&scen, &text).unwrap();
+    // the profile is in play: the leader's v changes at the boundaries
+    let sc = flock_transport::load_scenario(&scen).unwrap();
+    let l = sc.leader.as_ref().unwrap();
+    assert_eq!(l.state_at(1.5, sc.params.d).omega, 0.8);
+    lockstep_of_matches_in_process("ch6-piecewise", &scen, &[]);
 }
 
 #[test]
@@ -486,15 +517,7 @@ fn the_world_names_the_agents_that_never_came() {
             .wait("world", Duration::from_secs(timeout + 30))
             .expect("the world gives up");
         assert!(!st.success());
-        let mut err = String::new();
-        use std::io::Read;
-        procs
-            .get("world")
-            .stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
+        let err = procs.stderr_of("world");
         assert!(
             err.contains(&format!(
                 "after {timeout} s still waiting for the agents of robots "
@@ -543,18 +566,20 @@ fn long_ch5(dir: &std::path::Path) -> std::path::PathBuf {
 
 #[test]
 fn sigint_to_the_world_ends_the_run_cleanly_and_keeps_every_step() {
-    let run = unique_run("sigint");
-    let dir = TempDir::new("sigint");
-    let out = dir.path().join("out");
-    let scen = long_ch5(dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("sigint", "thesis-ch5.toml", 600.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
     // let it run a while
-    assert!(wait_until(Duration::from_secs(60), || {
-        std::fs::metadata(out.join("trajectory.csv"))
-            .map(|m| m.len() > 200_000)
-            .unwrap_or(false)
-    }));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        200_000,
+        Duration::from_secs(60),
+    ));
     procs.kill("world", libc::SIGINT);
     let st = procs
         .wait("world", Duration::from_secs(20))
@@ -604,18 +629,19 @@ fn sigint_while_the_world_waits_for_its_agents_is_a_clean_stop() {
 
 #[test]
 fn a_second_agent_with_a_live_id_is_refused() {
-    let run = unique_run("dup");
-    let dir = TempDir::new("dup");
-    let out = dir.path().join("out");
-    let scen = long_ch5(dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("dup", "thesis-ch5.toml", 600.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
-    assert!(wait_until(Duration::from_secs(60), || out
-        .join("trajectory.csv")
-        .exists()
-        && std::fs::metadata(out.join("trajectory.csv"))
-            .map(|m| m.len() > 10_000)
-            .unwrap_or(false)));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        10_000,
+        Duration::from_secs(60),
+    ));
     let mut dup = agent_cmd(&run, 3);
     dup.stderr(std::process::Stdio::piped());
     procs.spawn("dup", &mut dup);
@@ -623,15 +649,7 @@ fn a_second_agent_with_a_live_id_is_refused() {
         .wait("dup", Duration::from_secs(20))
         .expect("the duplicate gives up");
     assert_eq!(st.code(), Some(2));
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("dup")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("dup");
     assert!(err.contains("already has a live agent"), "{err}");
     // an id the run does not have is refused too
     let mut stranger = agent_cmd(&run, 77);
@@ -641,14 +659,7 @@ fn a_second_agent_with_a_live_id_is_refused() {
         .wait("stranger", Duration::from_secs(20))
         .expect("refused");
     assert_eq!(st.code(), Some(2));
-    let mut err = String::new();
-    procs
-        .get("stranger")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("stranger");
     assert!(err.contains("not part of run"), "{err}");
     procs.kill("world", libc::SIGINT);
     assert!(procs
@@ -749,10 +760,12 @@ fn a_service_of_another_layout_is_refused_not_misread() {
 #[test]
 fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
     for policy in ["coast", "remove"] {
-        let run = unique_run(policy);
-        let dir = TempDir::new(policy);
-        let out = dir.path().join("out");
-        let scen = with_duration("thesis-ch5.toml", 300.0, dir.path());
+        let Setup {
+            run,
+            dir: _dir,
+            out,
+            scen,
+        } = Setup::new(policy, "thesis-ch5.toml", 300.0);
         let mut procs = Procs::default();
         let mut w = world_cmd(&scen, "lockstep", &run, &out);
         w.args(["--lost", policy]);
@@ -760,11 +773,11 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
         for id in 1..=10u32 {
             procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
         }
-        assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
-            out.join("trajectory.csv")
-        )
-        .map(|m| m.len() > 100_000)
-        .unwrap_or(false)));
+        assert!(wait_for_bytes(
+            &out.join("trajectory.csv"),
+            100_000,
+            Duration::from_secs(60),
+        ));
         procs.kill("agent-7", libc::SIGKILL);
         if policy == "remove" {
             // a restarted agent of a removed robot is refused with an event
@@ -872,17 +885,19 @@ fn lockstep_with_a_killed_agent_finishes_and_applies_the_policy() {
 
 #[test]
 fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obstacle() {
-    let run = unique_run("obst");
-    let dir = TempDir::new("obst");
-    let out = dir.path().join("out");
-    let scen = with_duration("thesis-ch6.toml", 60.0, dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("obst", "thesis-ch6.toml", 60.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
-    assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
-        out.join("trajectory.csv")
-    )
-    .map(|m| m.len() > 300_000)
-    .unwrap_or(false)));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        300_000,
+        Duration::from_secs(60),
+    ));
     procs.kill("agent-3", libc::SIGKILL);
     let st = procs
         .wait("world", Duration::from_secs(300))
@@ -923,10 +938,12 @@ fn lockstep_with_a_killed_agent_under_the_default_policy_makes_its_robot_an_obst
 
 #[test]
 fn a_stopped_agent_or_leader_is_unresponsive_in_lockstep_and_rejoins_when_continued() {
-    let run = unique_run("stopl");
-    let dir = TempDir::new("stopl");
-    let out = dir.path().join("out");
-    let scen = with_duration("thesis-ch6.toml", 120.0, dir.path());
+    let Setup {
+        run,
+        dir: _dir,
+        out,
+        scen,
+    } = Setup::new("stopl", "thesis-ch6.toml", 120.0);
     let mut procs = Procs::default();
     start_flock(&mut procs, &scen, "lockstep", &run, &out);
     let len = |p: &std::path::Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
@@ -956,6 +973,9 @@ fn a_stopped_agent_or_leader_is_unresponsive_in_lockstep_and_rejoins_when_contin
     assert!(has("leader_unresponsive", ""), "{ev:?}");
     assert!(has("leader_rejoined", ""), "{ev:?}");
     assert!(!has("agent_lost", "4"), "alive, so not lost: {ev:?}");
+    // and nothing was lost: every file whole, each step once, all ending
+    // at the last step, which summary.json names
+    assert_eq!(assert_whole_run(&out, 10), 12000);
     let stuck = procs.wait_all(Duration::from_secs(20));
     assert!(stuck.is_empty(), "still running: {stuck:?}");
     assert_clean(&run);
@@ -978,11 +998,11 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
     let mut waiting = agent_cmd(&run, 10);
     waiting.arg("--wait");
     procs.spawn("agent-10", &mut waiting);
-    assert!(wait_until(Duration::from_secs(60), || std::fs::metadata(
-        out.join("trajectory.csv")
-    )
-    .map(|m| m.len() > 50_000)
-    .unwrap_or(false)));
+    assert!(wait_for_bytes(
+        &out.join("trajectory.csv"),
+        50_000,
+        Duration::from_secs(60),
+    ));
     procs.kill("world", libc::SIGKILL);
     // its write guard exits once it has mended the folder
     assert!(wait_unlocked(&out, Duration::from_secs(30)));
@@ -996,15 +1016,7 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
             "agent {id}"
         );
     }
-    let mut err = String::new();
-    use std::io::Read;
-    procs
-        .get("agent-1")
-        .stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut err)
-        .unwrap();
+    let err = procs.stderr_of("agent-1");
     assert!(err.contains("is gone"), "{err}");
     // agent 10 waits for a new world of the same run
     assert!(procs.get("agent-10").try_wait().unwrap().is_none());
@@ -1024,5 +1036,75 @@ fn agents_exit_when_the_world_dies_or_wait_for_a_new_one() {
         .expect("agent 10 stopped with the new world");
     assert!(st.success());
     assert!(procs.wait_all(Duration::from_secs(20)).is_empty());
+    assert_clean(&run);
+}
+
+/// An agent that dies after its hello but before step 0 (issue 13), in
+/// lockstep: see [`dead_after_hello`].
+#[test]
+fn an_agent_dead_after_its_hello_before_step_0_is_lost_and_reported_never_controlled() {
+    dead_after_hello("lockstep");
+}
+
+/// SIGINT while the start-up exchange waits (step 0 has no deadline: it
+/// waits up to the start-up timeout for every first answer) stops the run
+/// at once after step 0, cleanly. The world is held (SIGSTOP) while agent
+/// 10 comes up, and agent 10 is stopped before the world goes on: the run
+/// begins with it present and silent.
+#[test]
+fn sigint_while_step_0_waits_for_a_first_answer_stops_the_run_after_step_0() {
+    let run = unique_run("int0");
+    let dir = TempDir::new("int0");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
+    let mut procs = Procs::default();
+    procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
+    let trace = |id: u32| dir.path().join(format!("trace-{id}.csv"));
+    let with_trace = |id: u32| {
+        let mut c = agent_cmd(&run, id);
+        c.arg("--trace").arg(trace(id));
+        c
+    };
+    for id in 1..=9u32 {
+        procs.spawn(&format!("agent-{id}"), &mut with_trace(id));
+    }
+    // the agents open their trace file once their ports are made; the
+    // world waits for agent 10 once it has made every service (the
+    // refusals' one last): hold it there
+    assert!(
+        wait_until(Duration::from_secs(60), || (1..=9)
+            .all(|id| trace(id).exists())),
+        "the agents did not come up"
+    );
+    assert!(
+        wait_until(Duration::from_secs(60), || leftovers(&run)
+            .iter()
+            .any(|l| l.starts_with("service ") && l.ends_with("/refused"))),
+        "the world did not make its services"
+    );
+    procs.kill("world", libc::SIGSTOP);
+    procs.spawn("agent-10", &mut with_trace(10));
+    assert!(
+        wait_until(Duration::from_secs(60), || trace(10).exists()),
+        "agent 10 did not come up"
+    );
+    // (its hello may or may not be out: either way it is there and silent)
+    std::thread::sleep(Duration::from_millis(300));
+    procs.kill("agent-10", libc::SIGSTOP);
+    procs.kill("world", libc::SIGCONT);
+    // step 0 waits for agent 10 (up to the 60 s start-up timeout)
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(procs.get("world").try_wait().unwrap().is_none());
+    procs.kill("world", libc::SIGINT);
+    let st = procs.wait("world", Duration::from_secs(20));
+    procs.kill("agent-10", libc::SIGCONT);
+    let st = st.expect("the world stops at once, not after the start-up timeout");
+    assert!(st.success(), "{st:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], false);
+    assert_eq!(assert_whole_run(&out, 10), 0, "it stops after step 0");
+    assert_eq!(s["processes"]["never_controlled"], serde_json::json!([10]));
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
     assert_clean(&run);
 }

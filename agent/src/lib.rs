@@ -33,7 +33,7 @@ pub struct Options {
 #[cfg(feature = "test-hooks")]
 mod hooks;
 #[cfg(feature = "test-hooks")]
-pub use hooks::{Misbehave, Misbehaviour};
+pub use hooks::{Misbehave, Misbehaviour, SLOW_ONCE};
 
 pub use flock_transport::Exit;
 
@@ -123,7 +123,10 @@ impl Server for Agent<'_> {
     type Request = (NeighbourhoodHeader, u64);
 
     fn hello(&mut self) -> Result<(), IpcError> {
-        self.ports.send_hello()
+        self.ports.send_hello()?;
+        #[cfg(feature = "test-hooks")]
+        hooks::after_hello(self.opts.id, self.opts.misbehave);
+        Ok(())
     }
 
     fn wait(&mut self, timeout: Duration) -> Result<(), IpcError> {
@@ -233,14 +236,15 @@ mod tests {
     use super::*;
     use std::path::Path;
 
-    fn scenario(name: &str) -> flock::Scenario {
+    /// A shipped scenario, loaded.
+    pub(crate) fn scenario(name: &str) -> flock::Scenario {
         let p = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../scenarios")
             .join(name);
         flock_transport::load_scenario(&p).unwrap()
     }
 
-    fn body(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Body {
+    pub(crate) fn body(x: f64, y: f64, theta: f64, v: f64, omega: f64) -> Body {
         Body {
             p: [x, y],
             theta,
@@ -250,7 +254,7 @@ mod tests {
     }
 
     /// A neighbourhood header for robot 3 at step `step` under `law`.
-    fn header(law: &flock::Law, step: u64, own: Body) -> NeighbourhoodHeader {
+    pub(crate) fn header(law: &flock::Law, step: u64, own: Body) -> NeighbourhoodHeader {
         NeighbourhoodHeader {
             step,
             robot: 3,

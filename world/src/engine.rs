@@ -169,7 +169,10 @@ impl World {
     pub fn new(scenario: Scenario) -> Self {
         let robots = scenario.initial.clone();
         let n = robots.len();
-        let leader = scenario.leader.map(|l| l.state_at(0.0, scenario.params.d));
+        let leader = scenario
+            .leader
+            .as_ref()
+            .map(|l| l.state_at(0.0, scenario.params.d));
         World {
             k: 0,
             active: vec![true; n],
@@ -220,8 +223,8 @@ impl World {
     }
 
     /// The leader's profile, for whoever computes the leader in-process.
-    pub fn leader_profile(&self) -> Option<LeaderProfile> {
-        self.scenario.leader
+    pub fn leader_profile(&self) -> Option<&LeaderProfile> {
+        self.scenario.leader.as_ref()
     }
 
     /// Sets the leader's state at t_k (from the leader process, or from the

@@ -75,7 +75,7 @@ impl World {
     ) -> Vec<RobotState> {
         let sc = &self.scenario;
         let d = sc.params.d;
-        let leader = sc.leader.map(|l| l.state_at(t, d));
+        let leader = sc.leader.as_ref().map(|l| l.state_at(t, d));
         let broadcast = match sc.algorithm {
             Algorithm::Obstacle => leader.map(|l| l.p),
             _ => None,

@@ -9,11 +9,13 @@
 //! [`Scenario::from_str`].
 
 mod file;
+mod leader_cfg;
 mod locate;
 mod robots;
 mod validate;
 
 pub use file::*;
+pub use leader_cfg::{CircleCfg, Direction, LeaderCfg, Point, SegmentCfg, MAX_TIME};
 pub use locate::locate;
 use locate::{anchor_line, error_key, line_col};
 pub use validate::Invalid;
@@ -132,7 +134,7 @@ impl Scenario {
                 self.r_s
             ));
         }
-        if let Some(l) = self.leader {
+        if let Some(l) = &self.leader {
             let p0 = l.state_at(0.0, self.params.d).p;
             if !pts.iter().any(|q| crate::grid::dist(*q, p0) < self.r_s) {
                 return Some(format!(
@@ -154,6 +156,13 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The file of `scenarios/thesis-ch7.toml`, parsed (not validated).
+    pub(super) fn ch7() -> file::ScenarioFile {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../scenarios/thesis-ch7.toml");
+        toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    }
 
     const MINI: &str = r#"
 algorithm = "flocking"

@@ -7,7 +7,7 @@ use super::robots::{initial_configuration, initial_states, robot_inits};
 use super::Scenario;
 use crate::beta::Obstacle;
 use crate::control::{Gains, Law};
-use crate::leader::{LeaderProfile, LeaderSpec};
+use crate::leader::LeaderProfile;
 use crate::params::RobotParams;
 use crate::potential::Apf;
 
@@ -184,10 +184,10 @@ fn body_within_sensing(file: &ScenarioFile) -> Result<(), Invalid> {
     Ok(())
 }
 
-/// `[leader]`: present exactly when the algorithm has one; finite, within
-/// the coordinate bound and the divergence guard (the flock follows it).
-fn leader(file: &ScenarioFile) -> Result<Option<LeaderSpec>, Invalid> {
-    let l = match (file.algorithm.has_leader(), file.leader) {
+/// `[leader]`: present exactly when the algorithm has one; its profile
+/// (see [`super::LeaderCfg::resolve`]).
+fn leader(file: &ScenarioFile) -> Result<Option<LeaderProfile>, Invalid> {
+    let l = match (file.algorithm.has_leader(), &file.leader) {
         (true, None) => {
             return bad(
                 "leader",
@@ -203,40 +203,41 @@ fn leader(file: &ScenarioFile) -> Result<Option<LeaderSpec>, Invalid> {
         (_, None) => return Ok(None),
         (_, Some(l)) => l,
     };
-    for (k, v) in [
-        ("leader.p", l.p[0]),
-        ("leader.p", l.p[1]),
-        ("leader.theta", l.theta),
-        ("leader.v", l.v),
-        ("leader.omega", l.omega),
-    ] {
-        finite(k, v)?;
-    }
-    if !(l.p[0].abs() <= MAX_COORDINATE && l.p[1].abs() <= MAX_COORDINATE) {
-        return bad("leader.p", format!("beyond ±{MAX_COORDINATE:e} m"));
-    }
-    let guard = file.guard;
-    if l.v.abs() > guard.max_speed {
+    l.resolve(&file.guard, file.robot.d).map(Some)
+}
+
+/// A speed and a yaw rate (of a robot's or the leader's start) within the
+/// divergence guard, which would stop the run at once otherwise: `keys`
+/// name their fields, `names` the quantities in the message.
+pub(super) fn within_guard(
+    guard: &Guard,
+    [v, omega]: [f64; 2],
+    keys: [&str; 2],
+    names: [&str; 2],
+) -> Result<(), Invalid> {
+    if v.abs() > guard.max_speed {
         return bad(
-            "leader.v",
+            keys[0],
             format!(
-                "|v| = {} exceeds the divergence guard's max_speed = {}",
-                l.v.abs(),
+                "{} = {} exceeds the divergence guard's max_speed = {}",
+                names[0],
+                v.abs(),
                 guard.max_speed
             ),
         );
     }
-    if l.omega.abs() > guard.max_yaw_rate {
+    if omega.abs() > guard.max_yaw_rate {
         return bad(
-            "leader.omega",
+            keys[1],
             format!(
-                "|ω| = {} exceeds the divergence guard's max_yaw_rate = {}",
-                l.omega.abs(),
+                "{} = {} exceeds the divergence guard's max_yaw_rate = {}",
+                names[1],
+                omega.abs(),
                 guard.max_yaw_rate
             ),
         );
     }
-    Ok(Some(l))
+    Ok(())
 }
 
 /// `[[obstacles]]`: finite centres within the coordinate bound, positive
@@ -282,7 +283,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
     let initial = initial_states(&file, &inits)?;
     let leader = leader(&file)?;
     obstacles(&file.obstacles)?;
-    initial_configuration(&file, &inits, &initial, leader)?;
+    initial_configuration(&file, &inits, &initial, leader.as_ref().map(|l| l.start()))?;
     let p = file.robot;
     let law = Law {
         apf,
@@ -310,7 +311,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
         guard: file.guard,
         ids: inits.iter().map(|r| r.id).collect(),
         initial,
-        leader: leader.map(LeaderProfile::Constant),
+        leader,
         obstacles: file.obstacles.clone(),
         file,
     })
@@ -320,11 +321,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
 mod tests {
     use super::*;
 
-    fn ch7() -> ScenarioFile {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../scenarios/thesis-ch7.toml");
-        toml::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
-    }
+    use crate::scenario::tests::ch7;
 
     #[test]
     fn each_section_refuses_with_its_key() {

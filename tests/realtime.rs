@@ -196,9 +196,11 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         .find(|e| e.1 == "agent_lost")
         .expect("the loss is logged");
     assert_eq!(lost.2, "4");
+    // the rejoin after the loss (on a busy machine a live agent may also go
+    // silent for 0.2 s before, be declared unresponsive and rejoin)
     let rejoined = ev
         .iter()
-        .find(|e| e.1 == "agent_rejoined")
+        .find(|e| e.1 == "agent_rejoined" && e.2 == "4" && e.0 > lost.0)
         .expect("the agent rejoined");
     assert_eq!(rejoined.2, "4");
     // taken back within 0.5 s of its hello: the steps from the loss to the
@@ -307,7 +309,7 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         .expect("leader loss logged");
     let lr = ev
         .iter()
-        .find(|e| e.1 == "leader_rejoined")
+        .find(|e| e.1 == "leader_rejoined" && e.0 > ll.0)
         .expect("leader back");
     assert!(lr.0 > ll.0);
     assert!(s["processes"]["leader_misses"].as_u64().unwrap() + 3 >= lr.0 - ll.0);
@@ -743,9 +745,16 @@ fn three_agents_killed_at_once_in_ch7_become_obstacles_and_take_back_their_robot
     assert_eq!(s["processes"]["lost_policy"], "obstacle");
     let ev = events(&out);
     for id in ["2", "5", "8"] {
-        let lost = ev.iter().find(|e| e.1 == "agent_lost" && e.2 == id);
-        let back = ev.iter().find(|e| e.1 == "agent_rejoined" && e.2 == id);
-        let (lost, back) = (lost.expect("loss logged"), back.expect("rejoin logged"));
+        let lost = ev
+            .iter()
+            .find(|e| e.1 == "agent_lost" && e.2 == id)
+            .expect("loss logged");
+        // the rejoin after the loss: on a busy machine a live agent may also
+        // go silent for 0.2 s before, be declared unresponsive and rejoin
+        let back = ev
+            .iter()
+            .find(|e| e.1 == "agent_rejoined" && e.2 == id && e.0 > lost.0)
+            .expect("rejoin logged");
         assert!(back.0 > lost.0, "{lost:?} {back:?}");
     }
     // no other agent was lost, and the robots' bodies were avoided while
@@ -788,14 +797,20 @@ fn an_agent_stopped_for_3_s_is_unresponsive_then_rejoins_and_ch7_completes() {
     assert_eq!(s["completed"], true, "{}", s["diverged"]);
     assert!(s["diverged"].is_null());
     let ev = events(&out);
-    let gone = ev
+    // the stop is the longest of agent 4's silences (a busy machine may
+    // also make it silent for 0.2 s elsewhere: unresponsive, then back)
+    let (gone, back) = ev
         .iter()
-        .find(|e| e.1 == "agent_unresponsive" && e.2 == "4")
+        .filter(|e| e.1 == "agent_unresponsive" && e.2 == "4")
+        .map(|g| {
+            let back = ev
+                .iter()
+                .find(|e| e.1 == "agent_rejoined" && e.2 == "4" && e.0 > g.0)
+                .expect("each silence ends in a rejoin once continued");
+            (g, back)
+        })
+        .max_by_key(|(g, b)| b.0 - g.0)
         .expect("the stopped agent is declared unresponsive");
-    let back = ev
-        .iter()
-        .find(|e| e.1 == "agent_rejoined" && e.2 == "4")
-        .expect("and rejoins once continued");
     // declared after the default 0.2 s of missed periods, not 300 steps
     // of its stale torque; back after the 3 s stop
     let misses_before: u64 = ev

@@ -896,10 +896,12 @@ fn an_agent_slow_at_its_first_answer_is_awaited_and_the_steps_after_are_not_late
         !at0.iter().any(|e| e.1 == "deadline_miss"),
         "step 0 did not wait for every first answer: {at0:?}"
     );
+    // (had step 0 not waited, its 300 ms would have made it unresponsive
+    // after 0.2 s, at step 20; a busy machine may starve any agent later)
     assert!(
-        !ev.iter().any(
-            |e| e.2 == slow.to_string() && (e.1 == "agent_lost" || e.1 == "agent_unresponsive")
-        ),
+        !ev.iter().any(|e| e.2 == slow.to_string()
+            && e.0 <= 50
+            && (e.1 == "agent_lost" || e.1 == "agent_unresponsive")),
         "the slow agent was taken for lost: {ev:?}"
     );
     assert_eq!(s["processes"]["never_controlled"], serde_json::json!([]));

@@ -37,9 +37,6 @@ const PENDING_SPLIT: &[&str] = &[];
 /// test fails on any violation not listed here, and on an entry that no
 /// longer is one, so the list can only shrink.
 const KNOWN_OVER: &[&str] = &[
-    "world/src/multiprocess/mod.rs",
-    "world/src/multiprocess/mod.rs fn start",
-    "world/src/multiprocess/mod.rs fn torques_of_step",
 ];
 
 fn root() -> PathBuf {

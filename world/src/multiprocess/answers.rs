@@ -13,7 +13,8 @@ use flock_transport::msg::monotonic_ns;
 impl MultiProcess {
     /// Live agents of active robots whose answer of the step is not in.
     pub(super) fn pending(&self, w: &World) -> usize {
-        self.agents
+        self.roster
+            .agents
             .iter()
             .filter(|ag| ag.alive && w.active[ag.robot] && !ag.answered)
             .count()
@@ -35,7 +36,8 @@ impl MultiProcess {
         let lockstep = self.opts.timing == super::Timing::Lockstep;
         let t_recv = monotonic_ns();
         let mut got = collect::Drained::default();
-        self.ports.drain_torques(a, |m| got.take(&m, k, lockstep))?;
+        self.ports
+            .drain_torques(a, &mut |m| got.take(&m, k, lockstep))?;
         let collect::Drained {
             answer: fresh,
             rejected,
@@ -43,13 +45,13 @@ impl MultiProcess {
             stamps,
         } = got;
         if !rejected.is_empty() {
-            self.rejected_torques += rejected.len() as u64;
-            let id = self.agents[a].id;
+            self.counters.rejected_torques += rejected.len() as u64;
+            let id = self.roster.agents[a].id;
             for why in rejected {
                 self.event(w, "torque_rejected", Some(id), why);
             }
         }
-        let ag = &mut self.agents[a];
+        let ag = &mut self.roster.agents[a];
         if let Some(p) = pid {
             ag.pid = Some(p);
             ag.heard = true;
@@ -95,12 +97,14 @@ impl MultiProcess {
         let step_misses = self.count_misses(w, torques);
         self.end_startup(w);
         self.apply_lost_policy(w, torques);
-        let answered = self.agents.iter().filter(|a| a.answered).count();
-        let lost = self.agents.iter().filter(|a| !a.alive).count();
+        let answered = self.roster.agents.iter().filter(|a| a.answered).count();
+        let lost = self.roster.agents.iter().filter(|a| !a.alive).count();
         {
             use std::sync::atomic::Ordering::Relaxed;
-            self.live.agents.store(self.agents.len() - lost, Relaxed);
-            let misses = self.agents.iter().map(|a| a.misses).sum();
+            self.live
+                .agents
+                .store(self.roster.agents.len() - lost, Relaxed);
+            let misses = self.roster.agents.iter().map(|a| a.misses).sum();
             self.live.misses.store(misses, Relaxed);
         }
         self.latency.step(
@@ -111,7 +115,7 @@ impl MultiProcess {
             step_misses,
             lost,
         );
-        self.steps += 1;
+        self.counters.steps += 1;
     }
 
     /// Holds the torque of every live agent that missed the step (zero-order
@@ -123,14 +127,14 @@ impl MultiProcess {
         let mut any = false;
         let mut unresponsive = Vec::new();
         let mut step_misses = 0;
-        for a in 0..self.agents.len() {
-            let ag = &self.agents[a];
+        for a in 0..self.roster.agents.len() {
+            let ag = &self.roster.agents[a];
             let i = ag.robot;
             if !w.active[i] || !ag.alive || ag.answered {
                 continue;
             }
             torques[i] = w.held_torque(i, torques[i]);
-            let ag = &mut self.agents[a];
+            let ag = &mut self.roster.agents[a];
             ag.misses += 1;
             step_misses += 1;
             ag.consecutive_misses += 1;
@@ -151,8 +155,8 @@ impl MultiProcess {
         for a in unresponsive {
             // alive (its pid is) but silent for so many steps: stopped or
             // hung. Lost until it answers again (`take_back`).
-            if self.agents[a].alive {
-                let n = self.agents[a].silent_steps;
+            if self.roster.agents[a].alive {
+                let n = self.roster.agents[a].silent_steps;
                 self.unresponsive(w, a, &format!("no answer for {n} steps"));
             }
         }
@@ -162,8 +166,8 @@ impl MultiProcess {
     /// Agent `a` is alive (its pid is) but does not answer: lost until it
     /// answers again, with an event saying `why`.
     pub(super) fn unresponsive(&mut self, w: &World, a: usize, why: &str) {
-        self.agents[a].alive = false;
-        let id = self.agents[a].id;
+        self.roster.agents[a].alive = false;
+        let id = self.roster.agents[a].id;
         let policy = format!("{:?}", self.opts.lost).to_lowercase();
         self.event(
             w,
@@ -176,11 +180,11 @@ impl MultiProcess {
     /// Every robot without a live agent: removed, or braked (an obstacle
     /// to the others from the next step on), or coasting.
     fn apply_lost_policy(&mut self, w: &mut World, torques: &mut [Torque]) {
-        for a in 0..self.agents.len() {
+        for a in 0..self.roster.agents.len() {
             let (i, alive, id) = (
-                self.agents[a].robot,
-                self.agents[a].alive,
-                self.agents[a].id,
+                self.roster.agents[a].robot,
+                self.roster.agents[a].alive,
+                self.roster.agents[a].id,
             );
             if !w.active[i] || alive {
                 continue;

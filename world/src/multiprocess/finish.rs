@@ -7,7 +7,6 @@ use super::MultiProcess;
 use crate::engine::World;
 use crate::report::ProcessReport;
 use anyhow::{Context, Result};
-use flock_transport::cleanup::cleanup_dead_nodes;
 use flock_transport::msg::{command, monotonic_ns, LeaderRequest, NeighbourhoodHeader};
 
 impl MultiProcess {
@@ -27,10 +26,10 @@ impl MultiProcess {
                 None => Ok(()),
             });
         // tell every process the run is over
-        for a in 0..self.agents.len() {
+        for a in 0..self.roster.agents.len() {
             let header = NeighbourhoodHeader {
                 command: command::STOP,
-                robot: self.agents[a].id,
+                robot: self.roster.agents[a].id,
                 t_publish_ns: monotonic_ns(),
                 ..Default::default()
             };
@@ -45,41 +44,44 @@ impl MultiProcess {
         }
         // what dead agents (or leaders) of the run left in shared memory:
         // the run is over, this costs no step now
-        cleanup_dead_nodes(&self.opts.run);
+        self.ports.dead_nodes();
         written
     }
 
     /// The figures of the processes for the summary.
     pub(super) fn process_report(&self) -> ProcessReport {
-        let misses: u64 = self.agents.iter().map(|a| a.misses).sum();
+        let misses: u64 = self.roster.agents.iter().map(|a| a.misses).sum();
         // one pass over the histograms (per agent too)
         let latency = self.latency.report();
         ProcessReport {
             run: self.opts.run.to_string(),
             timing: self.opts.timing.name().to_string(),
             dispatch_window: self.opts.window.to_string(),
-            agents: self.agents.len(),
-            startup_seconds: self.startup.as_secs_f64(),
-            steps: self.steps,
+            agents: self.roster.agents.len(),
+            startup_seconds: self.counters.startup.as_secs_f64(),
+            steps: self.counters.steps,
             deadline_misses: misses,
-            deadline_miss_rate: if self.steps > 0 {
-                misses as f64 / (self.steps as f64 * self.agents.len().max(1) as f64)
+            deadline_miss_rate: if self.counters.steps > 0 {
+                misses as f64
+                    / (self.counters.steps as f64 * self.roster.agents.len().max(1) as f64)
             } else {
                 0.0
             },
             misses_per_agent: self
+                .roster
                 .agents
                 .iter()
                 .filter(|a| a.misses > 0)
                 .map(|a| (a.id, a.misses))
                 .collect(),
-            rejected_torques: self.rejected_torques,
-            refused_claims: self.refused_claims,
+            rejected_torques: self.counters.rejected_torques,
+            refused_claims: self.counters.refused_claims,
             late_step_starts: self.pacing.late_starts,
             max_late_streak: self.pacing.max_late_streak,
             max_start_jitter_ms: self.pacing.max_jitter_ns as f64 / 1e6,
-            leader_misses: self.leader_misses,
+            leader_misses: self.leader.misses,
             never_controlled: self
+                .roster
                 .agents
                 .iter()
                 .filter(|a| !a.controlled)

@@ -16,12 +16,11 @@ use super::{LostPolicy, MultiProcess};
 use crate::engine::World;
 use anyhow::Result;
 use flock::model::{brake_torque, Torque};
-use flock_transport::registry::pid_alive;
 
 impl MultiProcess {
     pub(super) fn lose_agent(&mut self, w: &World, a: usize, why: &str) {
-        self.agents[a].alive = false;
-        let id = self.agents[a].id;
+        self.roster.agents[a].alive = false;
+        let id = self.roster.agents[a].id;
         let policy = format!("{:?}", self.opts.lost).to_lowercase();
         self.event(w, "agent_lost", Some(id), format!("{why}; robot {policy}"));
     }
@@ -32,23 +31,23 @@ impl MultiProcess {
     /// for in the run's node list too ([`MultiProcess::check_unknown_pids`]).
     pub(super) fn check_liveness(&mut self, w: &World) {
         let mut lost = Vec::new();
-        for (a, ag) in self.agents.iter().enumerate() {
-            if ag.alive && !ag.answered && ag.pid.is_some_and(|p| !pid_alive(p)) {
+        for (a, ag) in self.roster.agents.iter().enumerate() {
+            if ag.alive && !ag.answered && ag.pid.is_some_and(|p| !self.ports.pid_alive(p)) {
                 lost.push(a);
             }
         }
         for a in lost {
             self.lose_agent(w, a, "controller gone");
         }
-        let leader_dead = self.leader_pid.is_some_and(|p| !pid_alive(p));
-        if self.ports.has_leader() && self.leader_alive && leader_dead {
+        let leader_dead = self.leader.pid.is_some_and(|p| !self.ports.pid_alive(p));
+        if self.ports.has_leader() && self.leader.alive && leader_dead {
             self.lose_leader(w);
         }
         self.check_unknown_pids(w);
     }
 
     pub(super) fn lose_leader(&mut self, w: &World) {
-        self.leader_alive = false;
+        self.leader.alive = false;
         self.event(
             w,
             "leader_lost",
@@ -60,19 +59,21 @@ impl MultiProcess {
     /// A lost agent that said hello again (a restarted process) takes its
     /// robot back now.
     pub(super) fn take_back(&mut self, w: &mut World) -> Result<()> {
-        for a in 0..self.agents.len() {
-            if self.agents[a].alive {
+        for a in 0..self.roster.agents.len() {
+            if self.roster.agents[a].alive {
                 continue;
             }
             let mut pid = None;
-            self.ports.drain_torques(a, |m| pid = Some(m.pid))?;
-            if !w.active[self.agents[a].robot] {
+            self.ports.drain_torques(a, &mut |m| pid = Some(m.pid))?;
+            if !w.active[self.roster.agents[a].robot] {
                 // a restarted agent of a removed robot: nothing to control;
                 // say so once per process instead of ignoring it silently
-                if let Some(p) = pid.filter(|&p| pid_alive(p) && self.agents[a].pid != Some(p)) {
-                    self.agents[a].pid = Some(p);
-                    self.refused_claims += 1;
-                    let id = self.agents[a].id;
+                if let Some(p) =
+                    pid.filter(|&p| self.ports.pid_alive(p) && self.roster.agents[a].pid != Some(p))
+                {
+                    self.roster.agents[a].pid = Some(p);
+                    self.counters.refused_claims += 1;
+                    let id = self.roster.agents[a].id;
                     self.event(
                         w,
                         "claim_refused",
@@ -82,8 +83,8 @@ impl MultiProcess {
                 }
                 continue;
             }
-            if let Some(p) = pid.filter(|&p| pid_alive(p)) {
-                let ag = &mut self.agents[a];
+            if let Some(p) = pid.filter(|&p| self.ports.pid_alive(p)) {
+                let ag = &mut self.roster.agents[a];
                 ag.alive = true;
                 ag.pid = Some(p);
                 ag.consecutive_misses = 0;

@@ -8,9 +8,9 @@
 //! milliseconds). Once step 0 is over the periods count from its end
 //! ([`super::pacing`]).
 
-use super::MultiProcess;
+use super::{MultiProcess, Options, Ports};
 use crate::engine::World;
-use flock_transport::cleanup::cleanup_dead_nodes;
+use anyhow::{bail, Result};
 use std::time::{Duration, Instant};
 
 /// The node listing behind a check of the processes that never told their
@@ -20,7 +20,7 @@ pub(super) const LISTING_EVERY: Duration = Duration::from_millis(200);
 impl MultiProcess {
     /// This exchange is the run's first: step 0, the start-up exchange.
     pub(super) fn starting(&self) -> bool {
-        self.steps == 0
+        self.counters.steps == 0
     }
 
     /// How long the world waits for the answers of this step when nothing
@@ -48,11 +48,12 @@ impl MultiProcess {
     /// nodes left in shared memory.
     pub(super) fn check_unknown_pids(&mut self, w: &World) {
         let unknown_agent = self
+            .roster
             .agents
             .iter()
             .any(|ag| ag.alive && !ag.answered && ag.pid.is_none());
         let unknown_leader =
-            self.ports.has_leader() && self.leader_alive && self.leader_pid.is_none();
+            self.ports.has_leader() && self.leader.alive && self.leader.pid.is_none();
         if !self.starting()
             || !(unknown_agent || unknown_leader)
             || self
@@ -62,9 +63,9 @@ impl MultiProcess {
             return;
         }
         self.last_listing = Some(Instant::now());
-        let dead = cleanup_dead_nodes(&self.opts.run);
+        let dead = self.ports.dead_nodes();
         let mut lost = Vec::new();
-        for (a, ag) in self.agents.iter().enumerate() {
+        for (a, ag) in self.roster.agents.iter().enumerate() {
             if ag.alive && !ag.answered && ag.pid.is_none() {
                 let suffix = format!("/agent-{}", ag.id);
                 if dead.iter().any(|n| n.ends_with(&suffix)) || !self.ports.agent_present(a) {
@@ -89,9 +90,9 @@ impl MultiProcess {
         if !self.starting() || self.interrupted() {
             return;
         }
-        let silent: Vec<usize> = (0..self.agents.len())
+        let silent: Vec<usize> = (0..self.roster.agents.len())
             .filter(|&a| {
-                let ag = &self.agents[a];
+                let ag = &self.roster.agents[a];
                 ag.alive && w.active[ag.robot] && !ag.answered
             })
             .collect();
@@ -100,4 +101,62 @@ impl MultiProcess {
             self.unresponsive(w, a, &format!("no first answer within {s:.0} s"));
         }
     }
+}
+
+/// Warns when the open-file limit (raised as far as allowed) is too low
+/// for `n` agents' ports.
+pub(super) fn warn_open_files(n: usize) {
+    match flock_transport::config::raise_nofile_limit() {
+        Ok((_, after)) if (after as usize) < 16 * n + 64 => eprintln!(
+            "warning: only {after} open files allowed; {n} agents need about {} (raise `ulimit -n`)",
+            16 * n + 64
+        ),
+        Ok(_) => {}
+        Err(e) => eprintln!("warning: cannot raise the open-file limit: {e}"),
+    }
+}
+
+/// Waits until every agent's ports and the leader's are there, at most the
+/// start-up timeout (an error saying whom to start), or a stop.
+pub(super) fn wait_for_processes(
+    ports: &dyn Ports,
+    opts: &Options,
+    stop: &dyn Fn() -> bool,
+) -> Result<()> {
+    let t = Instant::now();
+    loop {
+        let missing = ports.missing_agents();
+        let leader_ok = ports.leader_present();
+        if missing.is_empty() && leader_ok {
+            return Ok(());
+        }
+        if stop() {
+            bail!("interrupted while waiting for the agents");
+        }
+        if t.elapsed() > opts.startup_timeout {
+            let mut what = Vec::new();
+            if !missing.is_empty() {
+                what.push(format!("the agents of robots {}", list(&missing)));
+            }
+            if !leader_ok {
+                what.push("the leader".to_string());
+            }
+            bail!(
+                "after {:.0} s still waiting for {} of run `{}`: start them with `agent --run {} --id <i>` (and `leader --run {} --scenario …`), or use scripts/spawn.sh",
+                opts.startup_timeout.as_secs_f64(),
+                what.join(" and "),
+                opts.run,
+                opts.run,
+                opts.run
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn list(ids: &[u32]) -> String {
+    ids.iter()
+        .map(|i| i.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -36,8 +36,7 @@ const PENDING_SPLIT: &[&str] = &[];
 /// `path` (a file over the limit) or `path fn name` (a function): the
 /// test fails on any violation not listed here, and on an entry that no
 /// longer is one, so the list can only shrink.
-const KNOWN_OVER: &[&str] = &[
-];
+const KNOWN_OVER: &[&str] = &[];
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -18,6 +18,8 @@ mod answers;
 mod collect;
 mod dispatch;
 mod exchange;
+#[cfg(test)]
+mod fake;
 mod finish;
 mod leader;
 mod leader_link;
@@ -26,6 +28,8 @@ mod pacing;
 mod ports;
 mod roster;
 mod startup;
+#[cfg(test)]
+mod tests;
 
 use ports::Ports;
 

@@ -1,0 +1,170 @@
+//! A fake in-memory transport for the unit tests of the world's
+//! multi-process side: each fake agent answers the neighbourhood it is
+//! sent at once, the way its test sets it (a torque, silence, a late
+//! answer first, a non-finite torque), and its pid is alive until the test
+//! kills it.
+
+use super::Ports;
+use flock::body::Body;
+use flock::model::Torque;
+use flock_transport::msg::{
+    command, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, HELLO_STEP,
+};
+use flock_transport::IpcError;
+use std::cell::RefCell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+use std::time::Duration;
+
+/// How a fake agent answers a neighbourhood.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Reply {
+    /// This step's torque, [`Fake::tau`].
+    Answer,
+    /// Nothing at all (a stopped process).
+    Silent,
+    /// A torque for the step before, then this step's.
+    LateThenAnswer,
+    /// A NaN torque for this step.
+    NonFinite,
+}
+
+struct State {
+    ids: Vec<u32>,
+    replies: Vec<Reply>,
+    inbox: Vec<VecDeque<TorqueMsg>>,
+    ready: VecDeque<usize>,
+    dead: Vec<bool>,
+}
+
+/// The fake transport; clones share it (the test keeps one).
+#[derive(Clone)]
+pub(super) struct Fake(Rc<RefCell<State>>);
+
+impl Fake {
+    /// Agents of these robot ids, all there and answering.
+    pub fn new(ids: &[u32]) -> Self {
+        let n = ids.len();
+        Fake(Rc::new(RefCell::new(State {
+            ids: ids.to_vec(),
+            replies: vec![Reply::Answer; n],
+            inbox: vec![VecDeque::new(); n],
+            ready: VecDeque::new(),
+            dead: vec![false; n],
+        })))
+    }
+
+    /// The pid of agent `a`'s process.
+    pub fn pid(a: usize) -> u32 {
+        40_000 + a as u32
+    }
+
+    /// The torque agent `a` answers step `k` with.
+    pub fn tau(a: usize, k: u64) -> Torque {
+        [0.01 * (a + 1) as f64, -0.001 * k as f64]
+    }
+
+    /// From now on agent `a` answers so; a silent agent that answers again
+    /// (a continued process) says hello first.
+    pub fn set(&self, a: usize, r: Reply) {
+        let mut s = self.0.borrow_mut();
+        if s.replies[a] == Reply::Silent && r != Reply::Silent {
+            let hello = msg(a, HELLO_STEP, [0.0, 0.0]);
+            s.inbox[a].push_back(hello);
+            let id = s.ids[a] as usize;
+            s.ready.push_back(id);
+        }
+        s.replies[a] = r;
+    }
+
+    /// Agent `a`'s process dies: silent, and its pid no longer alive.
+    pub fn kill(&self, a: usize) {
+        let mut s = self.0.borrow_mut();
+        s.dead[a] = true;
+        s.replies[a] = Reply::Silent;
+    }
+}
+
+fn msg(a: usize, step: u64, tau: Torque) -> TorqueMsg {
+    TorqueMsg {
+        step,
+        pid: Fake::pid(a),
+        tau,
+        ..Default::default()
+    }
+}
+
+impl Ports for Fake {
+    fn send_neighbourhood(
+        &self,
+        a: usize,
+        header: NeighbourhoodHeader,
+        _bodies: &[Body],
+    ) -> Result<(), IpcError> {
+        let mut s = self.0.borrow_mut();
+        if header.command != command::STEP {
+            return Ok(());
+        }
+        let k = header.step;
+        let answers = match s.replies[a] {
+            Reply::Silent => vec![],
+            Reply::Answer => vec![msg(a, k, Fake::tau(a, k))],
+            Reply::LateThenAnswer => vec![
+                msg(a, k.saturating_sub(1), Fake::tau(a, k.saturating_sub(1))),
+                msg(a, k, Fake::tau(a, k)),
+            ],
+            Reply::NonFinite => vec![msg(a, k, [f64::NAN, 0.0])],
+        };
+        if !answers.is_empty() {
+            s.inbox[a].extend(answers);
+            let id = s.ids[a] as usize;
+            s.ready.push_back(id);
+        }
+        Ok(())
+    }
+    fn drain_torques(&self, a: usize, f: &mut dyn FnMut(TorqueMsg)) -> Result<(), IpcError> {
+        let got: Vec<TorqueMsg> = self.0.borrow_mut().inbox[a].drain(..).collect();
+        got.into_iter().for_each(f);
+        Ok(())
+    }
+    fn send_leader_request(&self, _req: LeaderRequest) -> Result<(), IpcError> {
+        Ok(())
+    }
+    fn drain_leader(&self, _f: &mut dyn FnMut(LeaderMsg)) -> Result<(), IpcError> {
+        Ok(())
+    }
+    fn drain_refusals(&self, _f: &mut dyn FnMut(RefusalMsg)) -> Result<(), IpcError> {
+        Ok(())
+    }
+    fn wait_ready(&self, timeout: Duration, f: &mut dyn FnMut(usize)) -> Result<(), IpcError> {
+        let got: Vec<usize> = self.0.borrow_mut().ready.drain(..).collect();
+        if got.is_empty() {
+            std::thread::sleep(timeout.min(Duration::from_millis(1)));
+        }
+        got.into_iter().for_each(f);
+        Ok(())
+    }
+    fn wait_ready_until(&self, deadline_ns: u64, f: &mut dyn FnMut(usize)) -> Result<(), IpcError> {
+        let now = flock_transport::msg::monotonic_ns();
+        self.wait_ready(Duration::from_nanos(deadline_ns.saturating_sub(now)), f)
+    }
+    fn missing_agents(&self) -> Vec<u32> {
+        Vec::new()
+    }
+    fn agent_present(&self, a: usize) -> bool {
+        !self.0.borrow().dead[a]
+    }
+    fn leader_present(&self) -> bool {
+        true
+    }
+    fn has_leader(&self) -> bool {
+        false
+    }
+    fn pid_alive(&self, pid: u32) -> bool {
+        let s = self.0.borrow();
+        (0..s.ids.len()).any(|a| Fake::pid(a) == pid && !s.dead[a])
+    }
+    fn dead_nodes(&self) -> Vec<String> {
+        Vec::new()
+    }
+}

@@ -1,0 +1,193 @@
+//! The collection of the answers and the liveness of the agents, driven
+//! through the fake transport ([`super::fake`]): no process, no shared
+//! memory.
+
+use super::fake::{Fake, Reply};
+use super::{LostPolicy, MultiProcess, Options, Timing};
+use crate::dispatch::Window;
+use crate::engine::World;
+use crate::pipeline::Controllers;
+use crate::report::Event;
+use flock::model::{brake_torque, Torque};
+use flock_transport::RunName;
+use std::path::Path;
+use std::time::Duration;
+
+/// Silent steps that make an agent unresponsive.
+const K: u64 = 3;
+const BRAKE_TIME: f64 = 0.5;
+
+fn options() -> Options {
+    Options {
+        run: RunName::new("fake-mp").expect("a valid run name"),
+        timing: Timing::Lockstep,
+        startup_timeout: Duration::from_secs(2),
+        stall_check: Duration::from_millis(10),
+        lost: LostPolicy::Brake,
+        brake_time: BRAKE_TIME,
+        scenario_path: String::new(),
+        latency_dir: None,
+        answer_timeout: Duration::from_millis(300),
+        window: Window::new(None),
+        unresponsive_after: K,
+    }
+}
+
+struct Run {
+    w: World,
+    mp: MultiProcess,
+    fake: Fake,
+    torques: Vec<Torque>,
+}
+
+impl Run {
+    /// ch5's robots, every agent a fake one.
+    fn new() -> Self {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch5.toml");
+        let sc = flock_transport::load_scenario(&path).expect("ch5 loads");
+        assert!(sc.leader.is_none(), "these tests have no leader process");
+        let w = World::new(sc);
+        let fake = Fake::new(&w.scenario.ids);
+        let mp = MultiProcess::with_ports(&w, options(), Box::new(fake.clone()), Duration::ZERO)
+            .expect("the fake run starts");
+        let torques = vec![[0.0, 0.0]; w.n()];
+        Run {
+            w,
+            mp,
+            fake,
+            torques,
+        }
+    }
+
+    /// One step, as the pipeline does it; `expect(w, torques before)` is
+    /// called before the torques are collected. Returns the step's events.
+    fn step_with(&mut self, expect: &mut dyn FnMut(&World, &[Torque])) -> Vec<Event> {
+        let leader = self.mp.begin_step(&mut self.w).expect("begin_step");
+        assert!(leader.is_none());
+        self.w.sense(|_, _, _| {});
+        expect(&self.w, &self.torques);
+        self.mp
+            .torques(&mut self.w, &mut self.torques)
+            .expect("torques");
+        let events = self.mp.events();
+        self.w.integrate(&self.torques).expect("no divergence");
+        events
+    }
+
+    fn step(&mut self) -> Vec<Event> {
+        self.step_with(&mut |_, _| {})
+    }
+}
+
+fn kinds(events: &[Event], robot: u32) -> Vec<&str> {
+    events
+        .iter()
+        .filter(|e| e.robot == Some(robot))
+        .map(|e| e.kind.as_str())
+        .collect()
+}
+
+#[test]
+fn when_every_agent_answers_every_torque_is_applied_and_nobody_misses() {
+    let mut r = Run::new();
+    for k in 0..4 {
+        let ev = r.step();
+        assert!(ev.is_empty(), "step {k}: {ev:?}");
+        for a in 0..r.w.n() {
+            assert_eq!(r.torques[a], Fake::tau(a, k), "robot {a} at step {k}");
+        }
+    }
+    let rep = r.mp.process_report();
+    assert_eq!(rep.steps, 4);
+    assert_eq!(rep.deadline_misses, 0);
+    assert!(rep.never_controlled.is_empty());
+}
+
+#[test]
+fn a_silent_agent_misses_keeps_a_held_torque_turns_unresponsive_and_rejoins() {
+    let mut r = Run::new();
+    let id = r.w.scenario.ids[1];
+    r.step();
+    r.fake.set(1, Reply::Silent);
+    for k in 1..=K {
+        let mut held = None;
+        let ev = r.step_with(&mut |w, t| held = Some(w.held_torque(1, t[1])));
+        let mut want = vec!["deadline_miss"];
+        if k == K {
+            want.push("agent_unresponsive");
+        } else {
+            assert_eq!(Some(r.torques[1]), held, "step {k}: the held torque");
+        }
+        assert_eq!(kinds(&ev, id), want, "step {k}");
+        assert_eq!(r.torques[0], Fake::tau(0, k), "the others go on");
+    }
+    assert_eq!(r.mp.process_report().misses_per_agent, [(id, K)].into());
+    // unresponsive: braked, no longer waited for (and no more misses)
+    let mut brake = None;
+    let ev = r.step_with(&mut |w, _| {
+        brake = Some(brake_torque(&w.robots[1], BRAKE_TIME, &w.scenario.params))
+    });
+    assert!(kinds(&ev, id).is_empty(), "{ev:?}");
+    assert_eq!(Some(r.torques[1]), brake);
+    r.fake.set(1, Reply::Answer);
+    let ev = r.step();
+    assert_eq!(kinds(&ev, id), ["agent_rejoined"]);
+    assert_eq!(
+        r.torques[1],
+        Fake::tau(1, K + 2),
+        "its torque applied again"
+    );
+    assert_eq!(r.mp.process_report().deadline_misses, K);
+}
+
+#[test]
+fn a_late_answer_for_an_old_step_is_rejected_and_counted() {
+    let mut r = Run::new();
+    let id = r.w.scenario.ids[2];
+    r.step();
+    r.step();
+    r.fake.set(2, Reply::LateThenAnswer);
+    let ev = r.step();
+    assert_eq!(kinds(&ev, id), ["torque_rejected"]);
+    assert_eq!(ev[0].detail, "torque for step 1, not 2");
+    assert_eq!(r.torques[2], Fake::tau(2, 2), "this step's torque applied");
+    let rep = r.mp.process_report();
+    assert_eq!(rep.rejected_torques, 1);
+    assert_eq!(rep.deadline_misses, 0, "the right one came in time");
+}
+
+#[test]
+fn a_non_finite_torque_is_rejected_and_the_held_one_kept() {
+    let mut r = Run::new();
+    let id = r.w.scenario.ids[0];
+    r.step();
+    r.fake.set(0, Reply::NonFinite);
+    let mut held = None;
+    let ev = r.step_with(&mut |w, t| held = Some(w.held_torque(0, t[0])));
+    assert_eq!(kinds(&ev, id), ["torque_rejected"]);
+    assert!(ev[0].detail.starts_with("non-finite torque"), "{ev:?}");
+    assert!(r.torques[0].iter().all(|x| x.is_finite()));
+    assert_eq!(Some(r.torques[0]), held);
+    let rep = r.mp.process_report();
+    assert_eq!(rep.rejected_torques, 1);
+    assert_eq!(rep.deadline_misses, 0, "a bad answer is an answer");
+}
+
+#[test]
+fn a_dead_pid_is_lost_inside_the_step_and_braked() {
+    let mut r = Run::new();
+    let id = r.w.scenario.ids[3];
+    r.step();
+    r.fake.kill(3);
+    let mut brake = None;
+    let ev = r.step_with(&mut |w, _| {
+        brake = Some(brake_torque(&w.robots[3], BRAKE_TIME, &w.scenario.params))
+    });
+    let lost: Vec<&Event> = ev.iter().filter(|e| e.kind == "agent_lost").collect();
+    assert_eq!(lost.len(), 1, "{ev:?}");
+    assert_eq!((lost[0].robot, lost[0].step), (Some(id), 1), "in this step");
+    assert_eq!(Some(r.torques[3]), brake);
+    // no longer waited for: later steps have no event of it
+    let ev = r.step();
+    assert!(kinds(&ev, id).is_empty(), "{ev:?}");
+}

@@ -27,6 +27,8 @@ pub(super) enum Reply {
     LateThenAnswer,
     /// A NaN torque for this step.
     NonFinite,
+    /// This torque, for this step.
+    Torque(Torque),
 }
 
 struct State {
@@ -114,6 +116,7 @@ impl Ports for Fake {
                 msg(a, k, Fake::tau(a, k)),
             ],
             Reply::NonFinite => vec![msg(a, k, [f64::NAN, 0.0])],
+            Reply::Torque(tau) => vec![msg(a, k, tau)],
         };
         if !answers.is_empty() {
             s.inbox[a].extend(answers);

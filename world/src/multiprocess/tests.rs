@@ -8,7 +8,7 @@ use crate::dispatch::Window;
 use crate::engine::World;
 use crate::pipeline::Controllers;
 use crate::report::Event;
-use flock::model::{brake_torque, Torque};
+use flock::model::{brake_torque, computed_torque, Torque};
 use flock_transport::RunName;
 use std::path::Path;
 use std::time::Duration;
@@ -107,7 +107,12 @@ fn when_every_agent_answers_every_torque_is_applied_and_nobody_misses() {
 fn a_silent_agent_misses_keeps_a_held_torque_turns_unresponsive_and_rejoins() {
     let mut r = Run::new();
     let id = r.w.scenario.ids[1];
+    // 2,000 m/s² from rest: held for a second step, past the top speed
+    let p = &r.w.scenario.params;
+    let big = computed_torque([2000.0, 0.0], 0.0, 0.0, p);
+    r.fake.set(1, Reply::Torque(big));
     r.step();
+    assert_eq!(r.torques[1], big);
     r.fake.set(1, Reply::Silent);
     for k in 1..=K {
         let mut held = None;
@@ -117,6 +122,9 @@ fn a_silent_agent_misses_keeps_a_held_torque_turns_unresponsive_and_rejoins() {
             want.push("agent_unresponsive");
         } else {
             assert_eq!(Some(r.torques[1]), held, "step {k}: the held torque");
+        }
+        if k == 1 {
+            assert_ne!(r.torques[1], big, "limited by the safeguard");
         }
         assert_eq!(kinds(&ev, id), want, "step {k}");
         assert_eq!(r.torques[0], Fake::tau(0, k), "the others go on");

@@ -53,7 +53,7 @@ fn lockstep_of_matches_in_process(name: &str, scen: &std::path::Path, world_args
         first_miss.is_none(),
         "misses {misses}, logged from {first_miss:?}"
     );
-    // (a leader passed over is extrapolated: leader_misses, no event; its
+    // (a leader passed over is the profile's: leader_misses, no event; its
     // row differs from that step on, or not at all)
     let leader_misses = s["processes"]["leader_misses"].as_u64().unwrap();
     let first_leader_diff = if mp.join("leader.csv").exists() {

@@ -311,7 +311,7 @@ fn killed_agent_and_leader_are_detected_braked_and_take_back_their_robot() {
         .expect("leader back");
     assert!(lr.0 > ll.0);
     assert!(s["processes"]["leader_misses"].as_u64().unwrap() + 3 >= lr.0 - ll.0);
-    // the leader's path has no jump: extrapolation is exact for constant v_p,0
+    // the leader's path has no jump: meanwhile the profile stands in for it
     let mut rd = csv::Reader::from_path(out.join("leader.csv")).unwrap();
     let pts: Vec<(f64, f64)> = rd
         .records()

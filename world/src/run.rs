@@ -303,7 +303,7 @@ fn describe_processes(o: &mut String, s: &Summary) {
     if let Some(p) = &s.processes {
         writeln!(
             o,
-            "  processes ({}, run `{}`): {} agents, start-up {:.2} s, deadline misses {} ({:.3} % of agent-steps) at {} of {} steps, leader extrapolated {} times, max start jitter {:.2} ms",
+            "  processes ({}, run `{}`): {} agents, start-up {:.2} s, deadline misses {} ({:.3} % of agent-steps) at {} of {} steps, leader passed over {} times, max start jitter {:.2} ms",
             p.timing,
             p.run,
             p.agents,

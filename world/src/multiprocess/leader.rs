@@ -1,6 +1,13 @@
 //! The leader's state at a step: the leader process's own when it came in
-//! time, else extrapolated from its last state by its own kinematics, else
-//! (never heard of) the scenario's profile.
+//! time, else (late, lost, unresponsive or never heard of) the scenario's
+//! profile at t_k. The leader process is stateless, its answer for step k
+//! is the profile at t_k (`flock::leader::LeaderProfile::state_at`), and
+//! that is what the in-process engine uses: so a leader passed over costs
+//! lockstep nothing against in-process, and a piecewise leader (segments,
+//! waypoints) keeps turning where its plan turns instead of going straight
+//! on, with no jump when its process answers again. Only without a profile
+//! (not a run's case: a leader process implies one) is its last state
+//! extrapolated by its own kinematics.
 
 use flock::body::Body;
 use flock::leader::advance;
@@ -10,20 +17,32 @@ use flock::leader::advance;
 pub(super) enum LeaderAt {
     /// The leader process's state for this very step.
     InTime(Body),
-    /// Its state of an earlier step, advanced to this one (a miss).
+    /// The scenario's profile at this step (a miss).
+    Planned(Body),
+    /// No profile: its state of an earlier step, advanced to this one (a
+    /// miss).
     Extrapolated(Body),
-    /// Nothing ever came: the caller uses the scenario's profile (a miss).
+    /// Neither a state nor a profile (a miss): the world keeps the
+    /// leader's previous state.
     Unknown,
 }
 
 /// The leader at step `k` (time `t_k`) from the last state received,
-/// `last = (its step, its time, the state)`; `d` is the look-ahead
-/// distance of the robots' kinematics.
-pub(super) fn leader_at(last: Option<(u64, f64, Body)>, k: u64, t_k: f64, d: f64) -> LeaderAt {
-    match last {
-        Some((s, _, b)) if s == k => LeaderAt::InTime(b),
-        Some((_, t_s, b)) => LeaderAt::Extrapolated(advance(b, t_k - t_s, d)),
-        None => LeaderAt::Unknown,
+/// `last = (its step, its time, the state)`, and `planned`, the
+/// scenario's profile at t_k; `d` is the look-ahead distance of the
+/// robots' kinematics.
+pub(super) fn leader_at(
+    last: Option<(u64, f64, Body)>,
+    k: u64,
+    t_k: f64,
+    d: f64,
+    planned: Option<Body>,
+) -> LeaderAt {
+    match (last, planned) {
+        (Some((s, _, b)), _) if s == k => LeaderAt::InTime(b),
+        (_, Some(p)) => LeaderAt::Planned(p),
+        (Some((_, t_s, b)), None) => LeaderAt::Extrapolated(advance(b, t_k - t_s, d)),
+        (None, None) => LeaderAt::Unknown,
     }
 }
 
@@ -68,23 +87,32 @@ mod tests {
     #[test]
     fn the_state_of_this_step_is_used_as_it_came() {
         let b = body(1.0, 0.5);
+        let planned = Some(body(9.0, 0.5));
         assert_eq!(
-            leader_at(Some((4, 0.4, b)), 4, 0.4, 0.05),
+            leader_at(Some((4, 0.4, b)), 4, 0.4, 0.05, planned),
             LeaderAt::InTime(b)
         );
     }
 
     #[test]
-    fn the_leaders_loss_is_extrapolated_by_its_own_kinematics() {
+    fn a_late_or_lost_leader_follows_the_scenarios_profile() {
+        let (b, p) = (body(1.0, 0.5), body(9.0, 0.5));
+        let at = leader_at(Some((2, 0.2, b)), 6, 0.6, 0.05, Some(p));
+        assert_eq!(at, LeaderAt::Planned(p), "not its last state advanced");
+        assert_eq!(leader_at(None, 6, 0.6, 0.05, Some(p)), LeaderAt::Planned(p));
+    }
+
+    #[test]
+    fn without_a_profile_the_leader_is_extrapolated_by_its_own_kinematics() {
         let b = body(1.0, 0.5);
-        let at = leader_at(Some((2, 0.2, b)), 6, 0.6, 0.05);
+        let at = leader_at(Some((2, 0.2, b)), 6, 0.6, 0.05, None);
         let LeaderAt::Extrapolated(e) = at else {
             panic!("not extrapolated: {at:?}")
         };
         assert_eq!(e, advance(b, 0.6 - 0.2, 0.05));
         // straight ahead at 0.5 m/s for 0.4 s
         assert!((e.p[0] - 1.2).abs() < 1e-9, "{e:?}");
-        assert_eq!(leader_at(None, 6, 0.6, 0.05), LeaderAt::Unknown);
+        assert_eq!(leader_at(None, 6, 0.6, 0.05, None), LeaderAt::Unknown);
     }
 
     #[test]

@@ -22,7 +22,8 @@ pub(super) struct LeaderLink {
     pub silence: leader::Silence,
     /// The leader process's pid, from its messages.
     pub pid: Option<u32>,
-    /// Steps whose state was extrapolated (late, lost or never heard of).
+    /// Steps whose state did not come in time (late, lost or never heard
+    /// of): the scenario's profile instead.
     pub misses: u64,
 }
 
@@ -90,7 +91,7 @@ impl MultiProcess {
         let deadline = match self.opts.timing {
             // the start-up exchange waits for the leader's first state
             _ if self.starting() => Instant::now() + self.opts.startup_timeout,
-            // the leader answers within a fraction of the period, or is extrapolated
+            // the leader answers within a fraction of the period, or is planned
             Timing::Realtime { period, .. } => Instant::now() + period / 4,
             // a live leader that is stopped must not hold the run for ever
             Timing::Lockstep => Instant::now() + self.opts.answer_timeout,
@@ -135,22 +136,22 @@ impl MultiProcess {
                 w,
                 "leader_unresponsive",
                 None,
-                format!("no state for {n} steps; extrapolating the leader from its last state"),
+                format!("no state for {n} steps; the leader follows the scenario's profile"),
             );
         }
         let sc = &w.scenario;
         let last = self.leader.state.map(|(s, b)| (s, sc.time(s), b));
-        match leader::leader_at(last, k, sc.time(k), sc.params.d) {
+        // (late, lost or never heard of: what it would have answered)
+        let planned = w.leader_profile().map(|p| p.state_at(w.t(), sc.params.d));
+        match leader::leader_at(last, k, sc.time(k), sc.params.d, planned) {
             leader::LeaderAt::InTime(b) => Some(b),
-            // dead or late: extrapolated by its own kinematics
-            leader::LeaderAt::Extrapolated(b) => {
+            leader::LeaderAt::Planned(b) | leader::LeaderAt::Extrapolated(b) => {
                 self.leader.misses += 1;
                 Some(b)
             }
-            // never heard of: the scenario's profile at t_k
             leader::LeaderAt::Unknown => {
                 self.leader.misses += 1;
-                w.leader_profile().map(|p| p.state_at(w.t(), sc.params.d))
+                None
             }
         }
     }

@@ -52,7 +52,7 @@ impl MultiProcess {
             w,
             "leader_lost",
             None,
-            "extrapolating the leader from its last state".into(),
+            "the leader follows the scenario's profile".into(),
         );
     }
 

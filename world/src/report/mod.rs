@@ -105,7 +105,8 @@ pub struct ProcessReport {
     /// The longest run of such steps in a row.
     pub max_late_streak: u64,
     pub max_start_jitter_ms: f64,
-    /// Steps for which the leader's state was extrapolated.
+    /// Steps for which the leader's state did not come in time (the
+    /// scenario's profile instead).
     pub leader_misses: u64,
     /// Robots none of whose agent's torques was ever applied (an agent
     /// that died or froze before answering its first step).

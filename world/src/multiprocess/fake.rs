@@ -6,15 +6,20 @@
 
 use super::Ports;
 use flock::body::Body;
+use flock::leader::LeaderProfile;
 use flock::model::Torque;
 use flock_transport::msg::{
     command, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, HELLO_STEP,
+    LEADER_ID,
 };
 use flock_transport::IpcError;
 use std::cell::RefCell;
 use std::collections::VecDeque;
 use std::rc::Rc;
 use std::time::Duration;
+
+/// The pid of the fake leader process.
+const LEADER_PID: u32 = 39_999;
 
 /// How a fake agent answers a neighbourhood.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +42,10 @@ struct State {
     inbox: Vec<VecDeque<TorqueMsg>>,
     ready: VecDeque<usize>,
     dead: Vec<bool>,
+    /// The fake leader process: its profile and `d`, and whether it is
+    /// silent; the states it sent, not taken yet.
+    leader: Option<(LeaderProfile, f64, bool)>,
+    leader_inbox: VecDeque<LeaderMsg>,
 }
 
 /// The fake transport; clones share it (the test keeps one).
@@ -53,7 +62,23 @@ impl Fake {
             inbox: vec![VecDeque::new(); n],
             ready: VecDeque::new(),
             dead: vec![false; n],
+            leader: None,
+            leader_inbox: VecDeque::new(),
         })))
+    }
+
+    /// With a leader process that answers each request with `profile` at
+    /// the step's time, as the real (stateless) one does.
+    pub fn with_leader(self, profile: LeaderProfile, d: f64) -> Self {
+        self.0.borrow_mut().leader = Some((profile, d, false));
+        self
+    }
+
+    /// From now on the leader process answers nothing (stopped).
+    pub fn silence_leader(&self) {
+        if let Some(l) = self.0.borrow_mut().leader.as_mut() {
+            l.2 = true;
+        }
     }
 
     /// The pid of agent `a`'s process.
@@ -130,10 +155,24 @@ impl Ports for Fake {
         got.into_iter().for_each(f);
         Ok(())
     }
-    fn send_leader_request(&self, _req: LeaderRequest) -> Result<(), IpcError> {
+    fn send_leader_request(&self, req: LeaderRequest) -> Result<(), IpcError> {
+        let mut s = self.0.borrow_mut();
+        let answer = match &s.leader {
+            Some((profile, d, false)) if req.command == command::STEP => LeaderMsg {
+                step: req.step,
+                pid: LEADER_PID,
+                state: profile.state_at(req.t, *d).into(),
+                ..Default::default()
+            },
+            _ => return Ok(()),
+        };
+        s.leader_inbox.push_back(answer);
+        s.ready.push_back(LEADER_ID as usize);
         Ok(())
     }
-    fn drain_leader(&self, _f: &mut dyn FnMut(LeaderMsg)) -> Result<(), IpcError> {
+    fn drain_leader(&self, f: &mut dyn FnMut(LeaderMsg)) -> Result<(), IpcError> {
+        let got: Vec<LeaderMsg> = self.0.borrow_mut().leader_inbox.drain(..).collect();
+        got.into_iter().for_each(f);
         Ok(())
     }
     fn drain_refusals(&self, _f: &mut dyn FnMut(RefusalMsg)) -> Result<(), IpcError> {
@@ -161,11 +200,11 @@ impl Ports for Fake {
         true
     }
     fn has_leader(&self) -> bool {
-        false
+        self.0.borrow().leader.is_some()
     }
     fn pid_alive(&self, pid: u32) -> bool {
         let s = self.0.borrow();
-        (0..s.ids.len()).any(|a| Fake::pid(a) == pid && !s.dead[a])
+        pid == LEADER_PID || (0..s.ids.len()).any(|a| Fake::pid(a) == pid && !s.dead[a])
     }
     fn dead_nodes(&self) -> Vec<String> {
         Vec::new()

@@ -8,7 +8,9 @@ use crate::dispatch::Window;
 use crate::engine::World;
 use crate::pipeline::Controllers;
 use crate::report::Event;
+use flock::leader::advance;
 use flock::model::{brake_torque, computed_torque, Torque};
+use flock::scenario::Scenario;
 use flock_transport::RunName;
 use std::path::Path;
 use std::time::Duration;
@@ -46,8 +48,12 @@ impl Run {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch5.toml");
         let sc = flock_transport::load_scenario(&path).expect("ch5 loads");
         assert!(sc.leader.is_none(), "these tests have no leader process");
+        let fake = Fake::new(&sc.ids);
+        Run::of(sc, fake)
+    }
+
+    fn of(sc: Scenario, fake: Fake) -> Self {
         let w = World::new(sc);
-        let fake = Fake::new(&w.scenario.ids);
         let mp = MultiProcess::with_ports(&w, options(), Box::new(fake.clone()), Duration::ZERO)
             .expect("the fake run starts");
         let torques = vec![[0.0, 0.0]; w.n()];
@@ -63,7 +69,10 @@ impl Run {
     /// called before the torques are collected. Returns the step's events.
     fn step_with(&mut self, expect: &mut dyn FnMut(&World, &[Torque])) -> Vec<Event> {
         let leader = self.mp.begin_step(&mut self.w).expect("begin_step");
-        assert!(leader.is_none());
+        assert_eq!(leader.is_some(), self.w.scenario.leader.is_some());
+        if let Some(l) = leader {
+            self.w.set_leader(l);
+        }
         self.w.sense(|_, _, _| {});
         expect(&self.w, &self.torques);
         self.mp
@@ -198,4 +207,46 @@ fn a_dead_pid_is_lost_inside_the_step_and_braked() {
     // no longer waited for: later steps have no event of it
     let ev = r.step();
     assert!(kinds(&ev, id).is_empty(), "{ev:?}");
+}
+
+/// ch6 with a piecewise leader that turns at t = 0.05 s.
+fn turning_leader() -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch6.toml");
+    let text = std::fs::read_to_string(&path).expect("ch6 reads");
+    let text = text.replace(
+        "v = 3.0\nomega = -0.3",
+        "segments = [{ until = 0.05, v = 3.0, omega = 0.0 }, { v = 1.0, omega = 2.0 }]",
+    );
+    Scenario::from_str(&text, &path).expect("the piecewise ch6 parses")
+}
+
+#[test]
+fn a_silent_leader_is_the_scenarios_profile_as_in_process_not_its_last_state_advanced() {
+    let sc = turning_leader();
+    let d = sc.params.d;
+    let profile = sc.leader.clone().expect("a leader");
+    let fake = Fake::new(&sc.ids).with_leader(profile.clone(), d);
+    let mut r = Run::of(sc, fake);
+    r.step();
+    r.step();
+    let last = r.w.leader.expect("the leader of step 1");
+    // (step 2's state was asked for and came during step 1)
+    r.fake.silence_leader();
+    for k in 2..9 {
+        let ev = r.step();
+        let t = r.w.scenario.time(k);
+        let want = profile.state_at(t, d);
+        assert_eq!(r.w.leader, Some(want), "step {k}: the in-process leader");
+        let dt = t - r.w.scenario.time(1);
+        if k > 5 {
+            assert_ne!(
+                Some(advance(last, dt, d)),
+                r.w.leader,
+                "step {k}: it turned"
+            );
+        }
+        let unresponsive = ev.iter().any(|e| e.kind == "leader_unresponsive");
+        assert_eq!(unresponsive, k == 2 + K, "step {k}: {ev:?}");
+    }
+    assert_eq!(r.mp.process_report().leader_misses, 6, "steps 3 to 8");
 }

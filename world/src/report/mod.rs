@@ -7,7 +7,7 @@
 
 use crate::engine::Divergence;
 use flock::metrics::ConsensusErrors;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// What a multi-process run does with a robot whose agent is lost
 /// (chosen by the scenario or `world run --lost`).
@@ -206,8 +206,8 @@ pub fn t_decimals(step: f64) -> usize {
         .unwrap_or(9)
 }
 
-/// Summary of one histogram \[µs\].
-#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+/// Summary of one histogram \[µs\] (also read back from a floor file).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Stats {
     pub count: u64,
     pub mean_us: f64,

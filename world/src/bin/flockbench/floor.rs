@@ -20,39 +20,13 @@ const MARGIN_NS: u64 = 1_000_000;
 #[derive(serde::Serialize, serde::Deserialize)]
 pub struct Floor {
     /// Round trip of a bare iceoryx2 ping-pong at a 10 ms cadence \[µs\].
-    pub pingpong: StatsDe,
+    pub pingpong: Stats,
     /// Overshoot of a bare 10 ms absolute-deadline sleep \[µs\].
-    pub sleep_overshoot: StatsDe,
+    pub sleep_overshoot: Stats,
     /// Periods whose wake-up came later than 9 ms (period − the flock's
     /// 1 ms margin): the bare timer's own "deadline-miss rate".
     pub timer_miss_rate: f64,
     pub machine: String,
-}
-
-/// [`Stats`] as written in a floor file.
-#[derive(serde::Serialize, serde::Deserialize, Clone, Copy)]
-pub struct StatsDe {
-    pub count: u64,
-    pub mean_us: f64,
-    pub p50_us: f64,
-    pub p90_us: f64,
-    pub p99_us: f64,
-    pub p999_us: f64,
-    pub max_us: f64,
-}
-
-impl From<Stats> for StatsDe {
-    fn from(s: Stats) -> Self {
-        StatsDe {
-            count: s.count,
-            mean_us: s.mean_us,
-            p50_us: s.p50_us,
-            p90_us: s.p90_us,
-            p99_us: s.p99_us,
-            p999_us: s.p999_us,
-            max_us: s.max_us,
-        }
-    }
 }
 
 /// Measures the floor for `seconds`: half of it the ping-pong against an
@@ -86,8 +60,8 @@ pub fn floor(seconds: f64) -> Result<Floor> {
     drop((end, node));
     fipc::cleanup::clean_run(&run);
     Ok(Floor {
-        pingpong: rt.stats().context("no ping-pong")?.into(),
-        sleep_overshoot: over.stats().context("no sleep")?.into(),
+        pingpong: rt.stats().context("no ping-pong")?,
+        sleep_overshoot: over.stats().context("no sleep")?,
         timer_miss_rate: misses as f64 / (n / 2).max(1) as f64,
         machine: machine(),
     })

@@ -288,6 +288,17 @@ impl LatencyRecorder {
     }
 }
 
+/// The segments of a step in a report's run figures, in the order printed.
+pub const SEGMENTS: [&str; 7] = [
+    "to_agent",
+    "compute",
+    "to_world",
+    "round_trip",
+    "wait",
+    "world_compute",
+    "start_late",
+];
+
 /// A readable table of a report's run figures.
 pub fn table(r: &LatencyReport) -> String {
     use std::fmt::Write;
@@ -307,15 +318,7 @@ pub fn table(r: &LatencyReport) -> String {
         "segment", "count", "mean", "p50", "p90", "p99", "p99.9", "max"
     )
     .ok();
-    for key in [
-        "to_agent",
-        "compute",
-        "to_world",
-        "round_trip",
-        "wait",
-        "world_compute",
-        "start_late",
-    ] {
+    for key in SEGMENTS {
         if let Some(s) = r.run.get(key) {
             writeln!(
                 o,

@@ -4,17 +4,7 @@
 use crate::floor::{print_floor, Floor};
 use anyhow::{Context, Result};
 use std::path::Path;
-
-/// The segments of a step compared, in the order printed.
-const SEGMENTS: [&str; 7] = [
-    "to_agent",
-    "compute",
-    "to_world",
-    "round_trip",
-    "wait",
-    "world_compute",
-    "start_late",
-];
+use world::latency::SEGMENTS;
 
 /// Prints the floor, then each segment's quantiles and its p99 over the
 /// floor's (round trip against the ping-pong, late start against the

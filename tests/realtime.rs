@@ -589,14 +589,11 @@ fn a_late_torque_is_not_applied_the_robot_keeps_its_previous_one() {
     let out = dir.path().join("out");
     let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
     let mut procs = Procs::default();
-    procs.spawn("world", &mut world_cmd(&scen, "realtime", &run, &out));
-    for id in 1..=10u32 {
-        let mut a = agent_cmd(&run, id);
+    start_flock_each(&mut procs, &scen, "realtime", &run, &out, &[], |id, a| {
         if id == bad {
             a.args(["--misbehave", "slow", "--misbehave-from", &from.to_string()]);
         }
-        procs.spawn(&format!("agent-{id}"), &mut a);
-    }
+    });
     let st = procs
         .wait("world", Duration::from_secs(60))
         .expect("the world finishes");
@@ -847,14 +844,11 @@ fn an_agent_slow_at_its_first_answer_is_awaited_and_the_steps_after_are_not_late
     let out = dir.path().join("out");
     let scen = with_duration("thesis-ch5.toml", 2.0, dir.path());
     let mut procs = Procs::default();
-    procs.spawn("world", &mut world_cmd(&scen, "realtime", &run, &out));
-    for id in 1..=10u32 {
-        let mut a = agent_cmd(&run, id);
+    start_flock_each(&mut procs, &scen, "realtime", &run, &out, &[], |id, a| {
         if id == slow {
             a.args(["--misbehave", "slow-once", "--misbehave-from", "0"]);
         }
-        procs.spawn(&format!("agent-{id}"), &mut a);
-    }
+    });
     let st = procs
         .wait("world", Duration::from_secs(60))
         .expect("the world finishes");

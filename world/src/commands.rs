@@ -1,4 +1,4 @@
-//! The small commands of `world`: generate, export (CSV, MCAP), info, runs, plot,
+//! The small commands of `world`: generate, export (CSV, MCAP), info, runs,
 //! clean. Each returns the exit code.
 
 use anyhow::{Context, Result};
@@ -186,28 +186,6 @@ fn one_run(a: &RunsArgs, r: &WorldRecord) -> Result<i32> {
         println!("{}", serde_json::to_string_pretty(r)?);
     }
     Ok(0)
-}
-
-/// `world plot <dir>`: the run's figures.
-pub fn plot(dir: &Path, scenario: Option<PathBuf>, times: Vec<world::plot::SnapshotTime>) -> i32 {
-    let opts = world::plot::PlotOptions {
-        scenario,
-        times,
-        ..Default::default()
-    };
-    match world::plot::plot_run_report(dir, &opts) {
-        Ok(p) => {
-            for n in &p.notes {
-                eprintln!("warning: {n}");
-            }
-            println!("wrote {} into {}", p.count(), dir.join("figures").display());
-            0
-        }
-        Err(e) => {
-            eprintln!("error: {e}");
-            2
-        }
-    }
 }
 
 /// `world clean --all`: what dead processes of every run left.

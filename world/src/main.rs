@@ -8,6 +8,7 @@ use world::output;
 use world::{exit, generate};
 
 mod commands;
+mod plot_cmd;
 mod run_cmd;
 use run_cmd::{run_cmd, RunArgs};
 
@@ -57,17 +58,10 @@ enum Cmd {
     Info(commands::InfoArgs),
     /// List the runs whose world is alive, or print facts of one (for scripts).
     Runs(commands::RunsArgs),
-    /// Draw the figures of a run (SVG and PNG) into <dir>/figures/.
-    Plot {
-        /// The run's output folder.
-        dir: PathBuf,
-        /// The run's scenario file (default: <dir>/scenario.toml if it exists).
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        /// Snapshot times [s], comma-separated; `end` is the last logged step.
-        #[arg(long, value_delimiter = ',', default_value = "0,1,5,end")]
-        times: Vec<world::plot::SnapshotTime>,
-    },
+    /// Draw the figures of a run (SVG and PNG) into <dir>/figures/, the
+    /// success rates of a sweep folder against a swept key, or several
+    /// sweep folders compared (--compare).
+    Plot(plot_cmd::PlotArgs),
     /// Remove what dead processes of a run (or of every run) left in shared
     /// memory and in the run registry.
     Clean {
@@ -153,11 +147,7 @@ fn real_main(cli: Cli) -> Result<i32> {
         Cmd::Export { dir, mcap: false } => commands::export_csv(&dir),
         Cmd::Info(a) => commands::info(&a),
         Cmd::Runs(a) => commands::runs(&a),
-        Cmd::Plot {
-            dir,
-            scenario,
-            times,
-        } => Ok(commands::plot(&dir, scenario, times)),
+        Cmd::Plot(a) => Ok(plot_cmd::plot(a)),
         Cmd::Sweep(a) => world::sweep::cli(a),
         Cmd::Guard { dir } => Ok(output::guard::main(&dir)),
         Cmd::Clean { run: None, .. } => Ok(commands::clean_dead_runs()),

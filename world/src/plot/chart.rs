@@ -8,6 +8,7 @@ use super::style::{
     Y_LABELS,
 };
 use super::{DrawError, Run};
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -151,6 +152,23 @@ pub(super) fn xy_chart<'a, DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
+    xy_chart_with(area, caption, (x, y), (x_desc, y_desc), &|v| tick(*v))
+}
+
+/// [`xy_chart`] on any x coordinate of f64 values (e.g. a range with
+/// chosen key points), its tick labels written by `x_label`.
+pub(super) fn xy_chart_with<'a, DB: DrawingBackend, X>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: Option<&str>,
+    (x, y): (X, Range<f64>),
+    (x_desc, y_desc): (&str, &str),
+    x_label: &dyn Fn(&f64) -> String,
+) -> Result<ChartContext<'a, DB, Cartesian2d<X::CoordDescType, RangedCoordf64>>, DrawError>
+where
+    DB::ErrorType: 'static,
+    X: AsRangedCoord<Value = f64>,
+    X::CoordDescType: ValueFormatter<f64>,
+{
     let mut b = ChartBuilder::on(area);
     b.margin(MARGIN)
         .margin_right(MARGIN_RIGHT)
@@ -168,7 +186,7 @@ where
         .bold_line_style(MESH_BOLD)
         .light_line_style(MESH_LIGHT)
         .max_light_lines(2)
-        .x_label_formatter(&|v| tick(*v))
+        .x_label_formatter(x_label)
         .y_label_formatter(&|v| tick(*v))
         .draw()?;
     Ok(c)

@@ -28,6 +28,7 @@ pub mod font;
 pub mod geom;
 mod legend;
 mod style;
+pub mod sweep;
 
 pub use data::{Latency, Metrics, Pose, Series, Snapshot, Trajectory};
 
@@ -416,11 +417,45 @@ type DrawError = Box<dyn std::error::Error + Send + Sync>;
 /// The result of drawing on a plotters backend.
 type DrawResult = Result<(), DrawError>;
 
-/// Draws one figure as SVG and as PNG.
+/// A figure that draws itself on any plotters backend (SVG and bitmap).
+pub(crate) trait Drawable {
+    /// Draws on `root` (already filled white).
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static;
+    /// The size in pixels.
+    fn size(&self) -> (u32, u32);
+}
+
+/// A figure of a run.
+struct RunFigure<'a>(&'a Run, Fig);
+
+impl Drawable for RunFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        figures::draw(root, self.0, self.1)
+    }
+    fn size(&self) -> (u32, u32) {
+        figures::size(self.0, self.1)
+    }
+}
+
+/// Draws one figure of a run as SVG and as PNG.
 fn render(out: &Path, run: &Run, fig: Fig) -> Result<Vec<PathBuf>, PlotError> {
-    let size = figures::size(run, fig);
-    let svg_path = out.join(format!("{}.svg", fig.stem()));
-    let png_path = out.join(format!("{}.png", fig.stem()));
+    render_files(out, fig.stem(), &RunFigure(run, fig))
+}
+
+/// Draws `d` as `<out>/<stem>.svg` and `<out>/<stem>.png`.
+pub(crate) fn render_files(
+    out: &Path,
+    stem: &str,
+    d: &impl Drawable,
+) -> Result<Vec<PathBuf>, PlotError> {
+    let size = d.size();
+    let svg_path = out.join(format!("{stem}.svg"));
+    let png_path = out.join(format!("{stem}.png"));
     let draw_err = |path: &Path, e: &dyn std::fmt::Display| PlotError::Draw {
         path: path.to_owned(),
         message: e.to_string(),
@@ -429,7 +464,7 @@ fn render(out: &Path, run: &Run, fig: Fig) -> Result<Vec<PathBuf>, PlotError> {
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
-        draw_on(&root, run, fig).map_err(|e| draw_err(&svg_path, &e))?;
+        draw_on(&root, d).map_err(|e| draw_err(&svg_path, &e))?;
         root.present().map_err(|e| draw_err(&svg_path, &e))?;
     }
     std::fs::write(&svg_path, svg).map_err(|source| PlotError::Write {
@@ -440,19 +475,19 @@ fn render(out: &Path, run: &Run, fig: Fig) -> Result<Vec<PathBuf>, PlotError> {
     let mut buf = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
         let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
-        draw_on(&root, run, fig).map_err(|e| draw_err(&png_path, &e))?;
+        draw_on(&root, d).map_err(|e| draw_err(&png_path, &e))?;
         root.present().map_err(|e| draw_err(&png_path, &e))?;
     }
     write_png(&png_path, size, &buf)?;
     Ok(vec![svg_path, png_path])
 }
 
-fn draw_on<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, run: &Run, fig: Fig) -> DrawResult
+fn draw_on<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &impl Drawable) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE)?;
-    figures::draw(root, run, fig)
+    d.draw(root)
 }
 
 /// Writes an RGB buffer as a PNG file.

@@ -220,7 +220,7 @@ pub fn answer(
     TorqueMsg {
         step: h.step,
         sender: id,
-        pid: std::process::id(),
+        pid: flock_transport::registry::own_pid(),
         tau: c.tau,
         t_world_publish_ns: h.t_publish_ns,
         t_receive_ns,

@@ -57,7 +57,7 @@ pub fn reply(profile: &LeaderProfile, d: f64, req: &LeaderRequest) -> LeaderMsg 
     LeaderMsg {
         step: req.step,
         sender: LEADER_ID,
-        pid: std::process::id(),
+        pid: flock_transport::registry::own_pid(),
         state: profile.state_at(req.t, d).into(),
         t_publish_ns: monotonic_ns(),
     }

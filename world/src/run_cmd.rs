@@ -85,6 +85,13 @@ pub struct RunArgs {
     /// realtime (20 steps at 10 ms), 1 in lockstep (one 1 s answer timeout).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     unresponsive_after: Option<u64>,
+    /// The agents' scheduling class, set by the world on each agent process
+    /// it hears from: auto (batch in lockstep, where the world wakes every
+    /// agent each step and is otherwise preempted by each one; normal in
+    /// realtime), batch (SCHED_BATCH) or normal (left as started). The
+    /// trajectory does not depend on it.
+    #[arg(long, value_enum, default_value_t = multiprocess::AgentSched::Auto)]
+    agent_sched: multiprocess::AgentSched,
     /// Test hook: SIGKILL the world between the first two files of its
     /// n-th group write (what a kill on a loaded machine can do).
     #[arg(long, hide = true, value_parser = clap::value_parser!(u64).range(1..))]
@@ -418,6 +425,7 @@ fn process_options(
         brake_time: world.scenario.file.processes.brake_time,
         latency_dir: Some(a.out.clone()),
         answer_timeout: Duration::from_secs(1),
+        batch_agents: a.agent_sched.batch(timing),
         unresponsive_after: a
             .unresponsive_after
             .unwrap_or_else(|| multiprocess::Options::default_unresponsive_after(timing)),

@@ -88,6 +88,37 @@ pub fn current_uid() -> u32 {
     unsafe { libc::getuid() }
 }
 
+/// This process's pid, asked of the kernel once: messages carry it on every
+/// step, and a `getpid` per message was one syscall per agent-step.
+pub fn own_pid() -> u32 {
+    static PID: std::sync::OnceLock<u32> = std::sync::OnceLock::new();
+    *PID.get_or_init(std::process::id)
+}
+
+/// Puts process `pid` in the `SCHED_BATCH` scheduling class: the kernel then
+/// treats it as CPU-bound and does not let its wake-ups preempt the process
+/// that woke it (in lockstep the world wakes N agents per step and was
+/// preempted by each; the issue-17 measurements are in BENCHMARKS.md).
+/// Allowed on the caller's own processes without privileges.
+pub fn set_batch_scheduling(pid: u32) -> std::io::Result<()> {
+    let p = libc::sched_param { sched_priority: 0 };
+    // SAFETY: a sched_param we own; the kernel checks pid and permissions.
+    if unsafe { libc::sched_setscheduler(pid as libc::pid_t, libc::SCHED_BATCH, &p) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
+/// Whether process `pid` is in the `SCHED_BATCH` class.
+pub fn is_batch_scheduled(pid: u32) -> std::io::Result<bool> {
+    // SAFETY: only reads the policy of a process.
+    let r = unsafe { libc::sched_getscheduler(pid as libc::pid_t) };
+    if r < 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(r == libc::SCHED_BATCH)
+}
+
 /// Whether a process exists (and is not a zombie we could reap).
 pub fn pid_alive(pid: u32) -> bool {
     // SAFETY: kill with signal 0 only checks for existence.
@@ -414,6 +445,25 @@ mod tests {
     #[test]
     fn pid_liveness() {
         assert!(pid_alive(std::process::id()));
+        assert_eq!(own_pid(), std::process::id());
+    }
+
+    #[test]
+    fn a_child_is_put_in_the_batch_class() {
+        let mut child = std::process::Command::new("sleep")
+            .arg("5")
+            .spawn()
+            .expect("sleep starts");
+        assert!(!is_batch_scheduled(child.id()).unwrap());
+        set_batch_scheduling(child.id()).unwrap();
+        let batch = is_batch_scheduled(child.id()).unwrap();
+        let _ = child.kill();
+        let _ = child.wait();
+        assert!(batch);
+        assert!(
+            set_batch_scheduling(child.id()).is_err(),
+            "a reaped pid is refused"
+        );
         assert!(!pid_alive(999_999_999));
     }
 }

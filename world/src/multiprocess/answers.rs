@@ -51,11 +51,11 @@ impl MultiProcess {
                 self.event(w, "torque_rejected", Some(id), why);
             }
         }
-        let ag = &mut self.roster.agents[a];
         if let Some(p) = pid {
-            ag.pid = Some(p);
-            ag.heard = true;
+            self.note_pid(a, p);
+            self.roster.agents[a].heard = true;
         }
+        let ag = &mut self.roster.agents[a];
         // realtime: an answer taken in after the deadline (the world
         // itself woke late) is not applied late; it counts as missed
         let late = deadline.is_some_and(|d| t_recv > d);

@@ -46,6 +46,8 @@ struct State {
     /// silent; the states it sent, not taken yet.
     leader: Option<(LeaderProfile, f64, bool)>,
     leader_inbox: VecDeque<LeaderMsg>,
+    /// The pids put in the batch class, in order.
+    batch: Vec<u32>,
 }
 
 /// The fake transport; clones share it (the test keeps one).
@@ -64,6 +66,7 @@ impl Fake {
             dead: vec![false; n],
             leader: None,
             leader_inbox: VecDeque::new(),
+            batch: Vec::new(),
         })))
     }
 
@@ -102,6 +105,11 @@ impl Fake {
             s.ready.push_back(id);
         }
         s.replies[a] = r;
+    }
+
+    /// The pids the world put in the batch scheduling class, in order.
+    pub fn batch_scheduled(&self) -> Vec<u32> {
+        self.0.borrow().batch.clone()
     }
 
     /// Agent `a`'s process dies: silent, and its pid no longer alive.
@@ -205,6 +213,9 @@ impl Ports for Fake {
     fn pid_alive(&self, pid: u32) -> bool {
         let s = self.0.borrow();
         pid == LEADER_PID || (0..s.ids.len()).any(|a| Fake::pid(a) == pid && !s.dead[a])
+    }
+    fn schedule_batch(&self, pid: u32) {
+        self.0.borrow_mut().batch.push(pid);
     }
     fn dead_nodes(&self) -> Vec<String> {
         Vec::new()

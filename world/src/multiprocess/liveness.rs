@@ -56,6 +56,18 @@ impl MultiProcess {
         );
     }
 
+    /// Agent `a`'s process is `p` (from its latest message); a process seen
+    /// for the first time goes into the batch class if the run says so.
+    pub(super) fn note_pid(&mut self, a: usize, p: u32) {
+        let ag = &mut self.roster.agents[a];
+        if ag.pid != Some(p) {
+            ag.pid = Some(p);
+            if self.opts.batch_agents {
+                self.ports.schedule_batch(p);
+            }
+        }
+    }
+
     /// A lost agent that said hello again (a restarted process) takes its
     /// robot back now.
     pub(super) fn take_back(&mut self, w: &mut World) -> Result<()> {
@@ -84,9 +96,9 @@ impl MultiProcess {
                 continue;
             }
             if let Some(p) = pid.filter(|&p| self.ports.pid_alive(p)) {
+                self.note_pid(a, p);
                 let ag = &mut self.roster.agents[a];
                 ag.alive = true;
-                ag.pid = Some(p);
                 ag.consecutive_misses = 0;
                 ag.silent_steps = 0;
                 let (id, robot) = (ag.id, ag.robot);

@@ -99,6 +99,33 @@ pub struct Options {
     /// many, is `unresponsive` (a stopped or hung process): the lost policy
     /// applies until it answers again ([`Options::default_unresponsive_after`]).
     pub unresponsive_after: u64,
+    /// Put every agent process in the `SCHED_BATCH` scheduling class when
+    /// its pid is first seen ([`AgentSched`] decides; lockstep by default).
+    pub batch_agents: bool,
+}
+
+/// The scheduling class of the agent processes (`world run --agent-sched`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum AgentSched {
+    /// Batch in lockstep (the world wakes N agents per step and, with
+    /// normal scheduling, is preempted by each it wakes), normal in
+    /// realtime (an agent's wake-up latency is its deadline).
+    Auto,
+    /// `SCHED_BATCH` for every agent.
+    Batch,
+    /// The class the agent was started with.
+    Normal,
+}
+
+impl AgentSched {
+    /// Whether agents go into the batch class under this timing.
+    pub fn batch(self, timing: Timing) -> bool {
+        match self {
+            AgentSched::Auto => timing == Timing::Lockstep,
+            AgentSched::Batch => true,
+            AgentSched::Normal => false,
+        }
+    }
 }
 
 impl Options {

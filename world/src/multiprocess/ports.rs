@@ -8,7 +8,7 @@ use flock::body::Body;
 use flock_transport::cleanup::cleanup_dead_nodes;
 use flock_transport::msg::{LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg};
 use flock_transport::ports::WorldPorts;
-use flock_transport::registry::pid_alive;
+use flock_transport::registry::{pid_alive, set_batch_scheduling};
 use flock_transport::IpcError;
 use std::time::Duration;
 
@@ -43,6 +43,10 @@ pub(crate) trait Ports {
     fn has_leader(&self) -> bool;
     /// Whether the process `pid` is alive (`kill(pid, 0)`).
     fn pid_alive(&self, pid: u32) -> bool;
+    /// Puts agent process `pid` in the batch scheduling class
+    /// ([`Options::batch_agents`](super::Options::batch_agents)); a process
+    /// gone or not ours is left as it is.
+    fn schedule_batch(&self, pid: u32);
     /// The run's dead nodes, whose shared memory this removes.
     fn dead_nodes(&self) -> Vec<String>;
 }
@@ -88,6 +92,10 @@ impl Ports for WorldPorts {
     }
     fn pid_alive(&self, pid: u32) -> bool {
         pid_alive(pid)
+    }
+    fn schedule_batch(&self, pid: u32) {
+        // ESRCH (gone) or EPERM (another user's): it runs as it was
+        let _ = set_batch_scheduling(pid);
     }
     fn dead_nodes(&self) -> Vec<String> {
         cleanup_dead_nodes(self.run())

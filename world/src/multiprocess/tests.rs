@@ -3,7 +3,7 @@
 //! memory.
 
 use super::fake::{Fake, Reply};
-use super::{LostPolicy, MultiProcess, Options, Timing};
+use super::{AgentSched, LostPolicy, MultiProcess, Options, Timing};
 use crate::dispatch::Window;
 use crate::engine::World;
 use crate::pipeline::Controllers;
@@ -32,6 +32,7 @@ fn options() -> Options {
         answer_timeout: Duration::from_millis(300),
         window: Window::new(None),
         unresponsive_after: K,
+        batch_agents: false,
     }
 }
 
@@ -249,4 +250,46 @@ fn a_silent_leader_is_the_scenarios_profile_as_in_process_not_its_last_state_adv
         assert_eq!(unresponsive, k == 2 + K, "step {k}: {ev:?}");
     }
     assert_eq!(r.mp.process_report().leader_misses, 6, "steps 3 to 8");
+}
+
+#[test]
+fn agents_go_into_the_batch_class_once_per_process_only_when_the_run_says_so() {
+    for batch in [false, true] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/thesis-ch5.toml");
+        let sc = flock_transport::load_scenario(&path).expect("ch5 loads");
+        let fake = Fake::new(&sc.ids);
+        let w = World::new(sc);
+        let opts = Options {
+            batch_agents: batch,
+            ..options()
+        };
+        let mp = MultiProcess::with_ports(&w, opts, Box::new(fake.clone()), Duration::ZERO)
+            .expect("the fake run starts");
+        let torques = vec![[0.0, 0.0]; w.n()];
+        let mut r = Run {
+            w,
+            mp,
+            fake,
+            torques,
+        };
+        for _ in 0..3 {
+            r.step();
+        }
+        let want: Vec<u32> = if batch {
+            (0..r.w.n()).map(Fake::pid).collect()
+        } else {
+            Vec::new()
+        };
+        let mut got = r.fake.batch_scheduled();
+        got.sort_unstable();
+        assert_eq!(got, want, "batch_agents = {batch}: every pid once, or none");
+    }
+    assert!(AgentSched::Auto.batch(Timing::Lockstep));
+    let realtime = Timing::Realtime {
+        period: Duration::from_millis(10),
+        margin: Duration::from_millis(1),
+    };
+    assert!(!AgentSched::Auto.batch(realtime));
+    assert!(AgentSched::Batch.batch(realtime));
+    assert!(!AgentSched::Normal.batch(Timing::Lockstep));
 }

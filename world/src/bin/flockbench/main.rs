@@ -63,6 +63,15 @@ enum Cmd {
         /// Dispatch window (`all`: every neighbourhood at once).
         #[arg(long, default_value = "all")]
         window: Window,
+        /// The agents' scheduling classes to compare (auto, batch, normal),
+        /// alternated repetition by repetition, in one invocation.
+        #[arg(
+            long,
+            value_enum,
+            value_delimiter = ',',
+            default_value = "normal,batch"
+        )]
+        agent_sched: Vec<world::multiprocess::AgentSched>,
     },
     /// Realtime multi-process: deadline-miss rate and round-trip p99.
     Realtime {
@@ -109,7 +118,8 @@ fn main() -> Result<()> {
             steps,
             reps,
             window,
-        } => lockstep::lockstep(&n, steps, reps, window),
+            agent_sched,
+        } => lockstep::lockstep(&n, steps, reps, window, &agent_sched),
         Cmd::Realtime {
             n,
             seconds,

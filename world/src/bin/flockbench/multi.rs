@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use world::dispatch::Window;
 use world::engine::World;
-use world::multiprocess::{self, LostPolicy, MultiProcess, Timing};
+use world::multiprocess::{self, AgentSched, LostPolicy, MultiProcess, Timing};
 use world::output::{LogOptions, RunOutput, TrajectoryFormat};
 use world::run;
 
@@ -23,6 +23,7 @@ pub fn multi_process(
     sc: flock::Scenario,
     timing: Timing,
     window: Window,
+    agent_sched: AgentSched,
     tag: &str,
 ) -> Result<MpResult> {
     let run = RunName::new(&format!("bench-{}-{tag}", std::process::id()))?;
@@ -30,7 +31,7 @@ pub fn multi_process(
     let agents = spawn_agents(&sc, &run)?;
     let dir = tmp(tag)?;
     let w = World::new(sc);
-    let mut ctl = MultiProcess::start(&w, options(&run, timing, window), &|| false)?;
+    let mut ctl = MultiProcess::start(&w, options(&run, timing, window, agent_sched), &|| false)?;
     let mut out = RunOutput::create(
         &dir,
         &w,
@@ -76,7 +77,12 @@ fn spawn_agents(sc: &flock::Scenario, run: &RunName) -> Result<Agents> {
 
 /// The world's options of a bench run: generous start-up, brake a lost
 /// robot, no latency file.
-fn options(run: &RunName, timing: Timing, window: Window) -> multiprocess::Options {
+fn options(
+    run: &RunName,
+    timing: Timing,
+    window: Window,
+    agent_sched: AgentSched,
+) -> multiprocess::Options {
     multiprocess::Options {
         run: run.clone(),
         timing,
@@ -88,6 +94,7 @@ fn options(run: &RunName, timing: Timing, window: Window) -> multiprocess::Optio
         latency_dir: None,
         answer_timeout: Duration::from_secs(1),
         unresponsive_after: 20,
+        batch_agents: agent_sched.batch(timing),
         window,
     }
 }

@@ -7,7 +7,7 @@ use crate::multi::multi_process;
 use anyhow::{Context, Result};
 use std::time::Duration;
 use world::dispatch::Window;
-use world::multiprocess::Timing;
+use world::multiprocess::{AgentSched, Timing};
 
 /// Prints the floor, then one row per N and dispatch window.
 pub fn realtime(ns: &[u32], seconds: f64, floor_seconds: f64, windows: &[Window]) -> Result<()> {
@@ -37,6 +37,7 @@ pub fn realtime(ns: &[u32], seconds: f64, floor_seconds: f64, windows: &[Window]
                     margin: Duration::from_millis(1),
                 },
                 win,
+                AgentSched::Auto,
                 &format!("rt{n}-{win}"),
             )?;
             let p = m

@@ -156,8 +156,9 @@ pub fn check(file: &ScenarioFile) -> Result<(), Invalid> {
     if let Some(l) = &file.leader {
         leader_start(l, &obstacles, heading)?;
     }
-    // identical or overlapping obstacles: each makes its own β-agent, so
-    // an overlap is not one bigger obstacle but two pushing at once
+    // identical or overlapping obstacles (at t = 0; moving ones may cross
+    // later): each makes its own β-agent, so an overlap is not one bigger
+    // obstacle but two pushing at once
     for (a, &(i, oi)) in obstacles.iter().enumerate() {
         for &(j, oj) in &obstacles[a + 1..] {
             let d = crate::grid::dist(oi.centre, oj.centre);
@@ -193,7 +194,7 @@ fn leader_start(
             .or(l.waypoints.as_ref().and_then(|w| w.first()).map(|p| p.0));
     if let Some(p) = start.filter(|&p| finite(p)) {
         for &(k, o) in obstacles {
-            let c = o.clearance(p);
+            let c = o.at(0.0).clearance(p);
             if c < 0.0 {
                 return Err(Invalid::new(
                     "leader.p",

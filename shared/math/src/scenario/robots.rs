@@ -267,11 +267,11 @@ fn leader_off_the_robots(st: &Start, l: LeaderSpec) -> Result<(), Invalid> {
     }
 }
 
-/// No robot starts within r_b of an obstacle.
+/// No robot starts within r_b of an obstacle (where it is at t = 0).
 fn outside_obstacles(file: &ScenarioFile, st: &Start) -> Result<(), Invalid> {
     for (k, o) in file.obstacles.iter().enumerate() {
         for (i, q) in st.pts.iter().enumerate() {
-            let c = o.clearance(*q);
+            let c = o.at(0.0).clearance(*q);
             if c < st.r_b {
                 let key = match file.lattice {
                     Some(_) => format!("obstacles[{k}].centre"),

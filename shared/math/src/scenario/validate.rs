@@ -5,7 +5,7 @@
 use super::file::*;
 use super::robots::{initial_configuration, initial_states, robot_inits};
 use super::Scenario;
-use crate::beta::Obstacle;
+use crate::beta::{Obstacle, ObstaclePath};
 use crate::control::{Gains, Law};
 use crate::leader::LeaderProfile;
 use crate::params::RobotParams;
@@ -260,8 +260,38 @@ fn obstacles(obstacles: &[Obstacle]) -> Result<(), Invalid> {
                 format!("beyond {MAX_COORDINATE:e} m, got {}", o.radius),
             );
         }
+        if let Some(p) = &o.path {
+            obstacle_path(&format!("{key}.path"), o.centre, p)?;
+        }
     }
     Ok(())
+}
+
+/// `[obstacles.path]`: a finite velocity (line); a finite centre within the
+/// coordinate bound, other than the obstacle's, and a finite rate (circle).
+fn obstacle_path(key: &str, start: [f64; 2], p: &ObstaclePath) -> Result<(), Invalid> {
+    match *p {
+        ObstaclePath::Line { velocity: v } => {
+            finite(&format!("{key}.velocity"), v[0])?;
+            finite(&format!("{key}.velocity"), v[1])
+        }
+        ObstaclePath::Circle { around: c, rate } => {
+            let k = format!("{key}.around");
+            finite(&k, c[0])?;
+            finite(&k, c[1])?;
+            if !(c[0].abs() <= MAX_COORDINATE && c[1].abs() <= MAX_COORDINATE) {
+                return bad(&k, format!("beyond ±{MAX_COORDINATE:e} m"));
+            }
+            if c == start {
+                return bad(
+                    &k,
+                    "is the obstacle's own centre: a circle of radius 0; give the circle's centre, \
+                     the obstacle's `centre` being where it is at t = 0",
+                );
+            }
+            finite(&format!("{key}.rate"), rate)
+        }
+    }
 }
 
 /// Resolves a parsed file into a runnable scenario, checking section by

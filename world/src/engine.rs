@@ -11,7 +11,7 @@
 //!    the control law re-evaluated at every RK4 stage
 //!    ([`World::continuous_step`]).
 
-use flock::beta::Obstacle;
+use flock::beta::{Disc, Obstacle};
 use flock::body::Body;
 use flock::control::{Algorithm, View};
 use flock::grid::dist;
@@ -312,6 +312,8 @@ impl World {
         let lost: Vec<usize> = (0..self.robots.len())
             .filter(|&l| self.active[l] && self.as_obstacle[l])
             .collect();
+        // every obstacle where it is at t_k, once per step
+        let discs = obstacles_at(sc, sc.time(self.k));
         for i in 0..self.robots.len() {
             if self.active[i] && !self.as_obstacle[i] {
                 let me = &self.robots[i];
@@ -326,7 +328,7 @@ impl World {
                         nb.kinds.push(NeighbourKind::Leader);
                     }
                 }
-                for (k, o) in sc.obstacles.iter().enumerate() {
+                for (k, o) in discs.iter().enumerate() {
                     let b = o.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
                     if dist(me.p(), b.p) < sc.r_s {
                         nb.bodies.push(b);
@@ -376,6 +378,11 @@ impl World {
 
     pub fn obstacles(&self) -> &[Obstacle] {
         &self.scenario.obstacles
+    }
+
+    /// Every obstacle where it is at t_k (moving ones on their paths).
+    pub fn obstacles_now(&self) -> Vec<Disc> {
+        obstacles_at(&self.scenario, self.t())
     }
 
     /// Checks torques before they are logged or applied.
@@ -473,9 +480,11 @@ impl World {
 /// The β-agent that robot `me` sees of a lost robot at `centre`: the robot
 /// seen by range only, an obstacle disc of radius r_b.
 fn lost_robot_beta(sc: &Scenario, centre: [f64; 2], me: &RobotState) -> Body {
-    let disc = Obstacle {
-        centre,
-        radius: sc.params.body_radius(),
-    };
+    let disc = Disc::fixed(centre, sc.params.body_radius());
     disc.beta_agent(me, sc.params.d, sc.reading.beta_velocity)
+}
+
+/// The scenario's obstacles at time t, in their order.
+pub fn obstacles_at(sc: &Scenario, t: f64) -> Vec<Disc> {
+    sc.obstacles.iter().map(|o| o.at(t)).collect()
 }

@@ -40,6 +40,7 @@ impl Observer {
                 mode: mode.to_string(),
                 robots: world.n(),
                 leader_profile: sc.leader.clone(),
+                obstacle_paths: crate::report::ObstacleMotion::of(&sc.obstacles),
                 steps_logged: 0,
                 t_end: 0.0,
                 completed: false,
@@ -143,8 +144,10 @@ impl Observer {
         let (n, r_b) = (w.n(), sc.params.body_radius());
         let mut min_clear = f64::INFINITY;
         let mut now: Vec<(u32, u32)> = std::mem::take(&mut self.pair_collisions);
+        // the obstacles where they are at t_k
+        let discs = w.obstacles_now();
         for &i in act {
-            for (k, o) in sc.obstacles.iter().enumerate() {
+            for (k, o) in discs.iter().enumerate() {
                 let c = o.clearance(w.robots[i].p());
                 min_clear = min_clear.min(c);
                 if c < r_b {

@@ -115,6 +115,10 @@ pub struct Frame {
     pub links: Vec<[u32; 2]>,
     /// The β-agents the robots see now (positions on the obstacles).
     pub betas: Vec<[f64; 2]>,
+    /// Every obstacle where it is now, (x, y, r) (moving ones on their
+    /// paths); none in a scenario without obstacles.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub obstacles: Vec<[f64; 3]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub metrics: Option<MetricsView>,
     /// Deadline misses so far per robot id (multi-process runs).
@@ -155,6 +159,11 @@ impl Frame {
             leader: w.leader.map(|l| [l.p[0], l.p[1], l.theta]),
             links,
             betas: betas_of_world(w),
+            obstacles: w
+                .obstacles_now()
+                .iter()
+                .map(|o| [o.centre[0], o.centre[1], o.radius])
+                .collect(),
             metrics: m.map(MetricsView::from),
             misses: book.misses().clone(),
         }

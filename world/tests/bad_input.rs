@@ -454,6 +454,73 @@ fn cases() -> Vec<Case> {
             "obstacles[0].radius",
             "positive",
         ),
+        // moving obstacles (issue 18)
+        case(
+            "non-finite obstacle speed",
+            ch7().add(
+                "obstacles#0",
+                "path = { kind = \"line\", theta = 0.0, v = nan }",
+            ),
+            "obstacles[0].path.v",
+            "finite",
+        ),
+        case(
+            "non-finite obstacle heading",
+            ch7().add(
+                "obstacles#0",
+                "path = { kind = \"line\", theta = inf, v = 1.0 }",
+            ),
+            "obstacles[0].path.theta",
+            "finite",
+        ),
+        case(
+            "non-finite circle rate",
+            ch7().add(
+                "obstacles#0",
+                "path = { kind = \"circle\", around = [13.0, 8.0], omega = inf }",
+            ),
+            "obstacles[0].path.omega",
+            "finite",
+        ),
+        case(
+            "circle about the obstacle's own centre",
+            ch7().add(
+                "obstacles#0",
+                "path = { kind = \"circle\", around = [13.0, 10.0], omega = 0.5 }",
+            ),
+            "obstacles[0].path.around",
+            "radius 0",
+        ),
+        case(
+            "circle centre beyond the bound",
+            ch7().add(
+                "obstacles#0",
+                "path = { kind = \"circle\", around = [1e12, 10.0], omega = 0.5 }",
+            ),
+            "obstacles[0].path.around",
+            "beyond",
+        ),
+        case(
+            "unknown path kind",
+            ch7().add("obstacles#0", "path = { kind = \"spiral\", omega = 0.5 }"),
+            "obstacles[0].path.kind",
+            "spiral",
+        ),
+        case(
+            "a line without its speed",
+            ch7().add("obstacles#0", "path = { kind = \"line\", theta = 0.0 }"),
+            "obstacles[0].path.v",
+            "missing",
+        ),
+        case(
+            "a circle's radius given (it follows from the centre)",
+            ch7().add(
+                "obstacles#0",
+                "path = { kind = \"circle\", around = [13.0, 8.0], radius = 2.0, omega = 0.5 }",
+            ),
+            "obstacles[0].path",
+            "radius",
+        ),
         case(
             "zero R_s",
             ch5().set("network", "R_s", "0.0"),

@@ -24,21 +24,23 @@ pub struct Obstacle {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ObstaclePath {
-    /// Constant velocity: O(t) = O(0) + v t.
+    /// A straight line at constant speed, written as the leader's constant
+    /// profile is (θ, v): O(t) = O(0) + v t (cos θ, sin θ).
     Line {
-        /// v \[m/s\].
-        #[serde(with = "crate::scenario::xy")]
-        velocity: [f64; 2],
+        /// Heading θ \[rad\].
+        theta: f64,
+        /// Speed v \[m/s\] (negative: backwards along θ).
+        v: f64,
     },
-    /// A circle about `around` through O(0), at the angular rate `rate`
-    /// \[rad/s\] (positive: counter-clockwise): O(t) = c + R(ω t)(O(0) − c).
+    /// A circle about `around` through O(0), at the angular rate `omega`
+    /// ω \[rad/s\] (positive: counter-clockwise): O(t) = c + R(ω t)(O(0) − c).
     /// Its radius ‖O(0) − c‖ and phase atan2 of O(0) − c follow from the
     /// obstacle's `centre`, so the position at t = 0 is written once.
     Circle {
         /// The circle's centre c \[m\].
         #[serde(with = "crate::scenario::xy")]
         around: [f64; 2],
-        rate: f64,
+        omega: f64,
     },
 }
 
@@ -85,10 +87,14 @@ impl ObstaclePath {
     /// (O(t), Ȯ(t)) from the start O(0) = `start`.
     pub fn at(&self, start: [f64; 2], t: f64) -> ([f64; 2], [f64; 2]) {
         match *self {
-            ObstaclePath::Line { velocity: v } => {
+            ObstaclePath::Line { .. } => {
+                let v = self.velocity();
                 ([start[0] + v[0] * t, start[1] + v[1] * t], v)
             }
-            ObstaclePath::Circle { around: c, rate } => {
+            ObstaclePath::Circle {
+                around: c,
+                omega: rate,
+            } => {
                 let r = [start[0] - c[0], start[1] - c[1]];
                 let phi = rate * t;
                 let (s, co) = phi.sin_cos();
@@ -104,6 +110,26 @@ impl ObstaclePath {
                 let rot = [co * r[0] - s * r[1], s * r[0] + co * r[1]];
                 (p, [-rate * rot[1], rate * rot[0]])
             }
+        }
+    }
+
+    /// A line's velocity v (cos θ, sin θ) \[m/s\] (None for a circle,
+    /// whose velocity turns).
+    pub fn line_velocity(&self) -> Option<[f64; 2]> {
+        match *self {
+            ObstaclePath::Line { .. } => Some(self.velocity()),
+            ObstaclePath::Circle { .. } => None,
+        }
+    }
+
+    /// A line's constant velocity (zero for a circle: see [`Self::at`]).
+    fn velocity(&self) -> [f64; 2] {
+        match *self {
+            ObstaclePath::Line { theta, v } => {
+                let (s, c) = theta.sin_cos();
+                [v * c, v * s]
+            }
+            ObstaclePath::Circle { .. } => [0.0, 0.0],
         }
     }
 
@@ -277,7 +303,7 @@ mod tests {
             radius: 0.5,
             path: Some(ObstaclePath::Circle {
                 around: [1.0, 1.0],
-                rate: 0.25,
+                omega: 0.25,
             }),
         }
     }
@@ -288,13 +314,15 @@ mod tests {
             centre: [13.0, 10.0],
             radius: 0.4,
             path: Some(ObstaclePath::Line {
-                velocity: [0.0, -0.3],
+                theta: -std::f64::consts::FRAC_PI_2,
+                v: 0.3,
             }),
         };
         assert_eq!(line.at(0.0).centre, [13.0, 10.0]);
         let l = line.at(10.0);
         assert!((l.centre[0] - 13.0).abs() < 1e-12 && (l.centre[1] - 7.0).abs() < 1e-12);
-        assert_eq!(l.velocity, [0.0, -0.3]);
+        assert!(l.velocity[0].abs() < 1e-12 && (l.velocity[1] + 0.3).abs() < 1e-12);
+        assert_eq!(line.path.unwrap().line_velocity(), Some(l.velocity));
         assert_eq!(l.radius, 0.4);
 
         // radius 2 about (1, 1), phase 0, a quarter turn after π/(2·0.25) s
@@ -320,7 +348,7 @@ mod tests {
         let cw = Obstacle {
             path: Some(ObstaclePath::Circle {
                 around: [1.0, 1.0],
-                rate: -0.25,
+                omega: -0.25,
             }),
             ..c
         };
@@ -342,11 +370,7 @@ mod tests {
             v: 0.6,
             ..Default::default()
         };
-        let proj = |t: f64| {
-            c.at(t)
-                .beta_agent(&robot(t), 0.2, BetaVelocity::Scaled)
-                .p
-        };
+        let proj = |t: f64| c.at(t).beta_agent(&robot(t), 0.2, BetaVelocity::Scaled).p;
         let h = 1e-5;
         for k in 0..30 {
             let t = k as f64 * 0.5;
@@ -369,7 +393,10 @@ mod tests {
             let nn = |v: [f64; 2]| v[0] * n[0] + v[1] * n[1];
             assert!((nn(wt) - nn(fd)).abs() < 1e-7);
             assert!((nn(wt) - nn(disc.velocity)).abs() < 1e-12);
-            let rel = [0.6 * 0.3f64.cos() - disc.velocity[0], 0.6 * 0.3f64.sin() - disc.velocity[1]];
+            let rel = [
+                0.6 * 0.3f64.cos() - disc.velocity[0],
+                0.6 * 0.3f64.sin() - disc.velocity[1],
+            ];
             let tan = [-n[1], n[0]];
             let dt = |v: [f64; 2]| v[0] * tan[0] + v[1] * tan[1];
             assert!((dt(wt) - dt(disc.velocity) - dt(rel)).abs() < 1e-12);

@@ -19,7 +19,8 @@ impl World {
     ///   neighbour sets (which robots, whether the leader, which β-agents)
     ///   stay those of t_k, but every neighbour's state is the stage's: the
     ///   linked robots' stage states, the leader at the stage's time (from
-    ///   its profile), the β-agents induced by the robot's stage state, and
+    ///   its profile), the β-agents induced by the robot's stage state on
+    ///   the obstacles at the stage's time (moving ones on their paths), and
     ///   in algorithm 3 the broadcast p_0 at the stage's time.
     /// - Removed robots do not move.
     ///
@@ -76,6 +77,8 @@ impl World {
         let sc = &self.scenario;
         let d = sc.params.d;
         let leader = sc.leader.as_ref().map(|l| l.state_at(t, d));
+        // the obstacles, like the leader, at the stage's time
+        let discs = super::obstacles_at(sc, t);
         let broadcast = match sc.algorithm {
             Algorithm::Obstacle => leader.map(|l| l.p),
             _ => None,
@@ -94,7 +97,7 @@ impl World {
                             leader.expect("a leader neighbour needs a leader profile")
                         }
                         NeighbourKind::Beta(k) => {
-                            sc.obstacles[k as usize].beta_agent(me, d, sc.reading.beta_velocity)
+                            discs[k as usize].beta_agent(me, d, sc.reading.beta_velocity)
                         }
                         NeighbourKind::LostRobot(l) => {
                             lost_robot_beta(sc, states[l as usize].p(), me)

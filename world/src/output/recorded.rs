@@ -265,9 +265,10 @@ fn update_links(w: &mut World, links: &mut Option<Links>) {
 fn betas(w: &World) -> Vec<[f64; 2]> {
     let sc = &w.scenario;
     let mut out = Vec::new();
+    let discs = w.obstacles_now();
     for i in (0..w.n()).filter(|&i| w.member(i)) {
         let me = &w.robots[i];
-        for o in &sc.obstacles {
+        for o in &discs {
             let b = o.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
             if flock::grid::dist(me.p(), b.p) < sc.r_s {
                 out.push(b.p);

@@ -163,8 +163,23 @@ pub(crate) struct Geometry {
     pub r_s: Option<f64>,
     /// Body radius r_b \[m\].
     pub r_b: f64,
-    /// Obstacles (centre, radius) \[m\].
+    /// Obstacles (centre, radius) \[m\] at t = 0.
     pub obstacles: Vec<((f64, f64), f64)>,
+    /// The scenario's obstacles with their paths (moving ones move).
+    pub obstacle_defs: Vec<flock::beta::Obstacle>,
+}
+
+impl Geometry {
+    /// The obstacles (centre, radius) where they are at time t.
+    pub fn obstacles_at(&self, t: f64) -> Vec<((f64, f64), f64)> {
+        self.obstacle_defs
+            .iter()
+            .map(|o| {
+                let d = o.at(t);
+                ((d.centre[0], d.centre[1]), d.radius)
+            })
+            .collect()
+    }
 }
 
 /// Everything a figure may draw.
@@ -376,12 +391,14 @@ fn geometry(
                 .iter()
                 .map(|o| ((o.centre[0], o.centre[1]), o.radius))
                 .collect(),
+            obstacle_defs: sc.obstacles.clone(),
         },
         None => Geometry {
             name,
             r_s: None,
             r_b: DEFAULT_BODY_RADIUS,
             obstacles: Vec::new(),
+            obstacle_defs: Vec::new(),
         },
     }
 }

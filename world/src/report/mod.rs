@@ -152,6 +152,50 @@ pub struct DemandReport {
     pub safeguard_robot_steps: u64,
 }
 
+/// A moving obstacle as summary.json records it: its start, its path as
+/// the scenario gives it, and resolved a line's velocity or a circle's
+/// radius and phase.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ObstacleMotion {
+    /// Index in `[[obstacles]]`.
+    pub obstacle: usize,
+    /// Centre at t = 0 \[m\].
+    pub centre: [f64; 2],
+    pub radius: f64,
+    pub path: flock::beta::ObstaclePath,
+    /// A line's velocity v (cos θ, sin θ) \[m/s\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub velocity: Option<[f64; 2]>,
+    /// A circle's radius ‖O(0) − c‖ \[m\] and phase \[rad\].
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_radius: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub circle_phase: Option<f64>,
+}
+
+impl ObstacleMotion {
+    /// Every moving obstacle of a scenario, in order.
+    pub fn of(obstacles: &[flock::beta::Obstacle]) -> Vec<Self> {
+        obstacles
+            .iter()
+            .enumerate()
+            .filter_map(|(k, o)| {
+                let path = o.path?;
+                let circle = path.circle(o.centre);
+                Some(ObstacleMotion {
+                    obstacle: k,
+                    centre: o.centre,
+                    radius: o.radius,
+                    path,
+                    velocity: path.line_velocity(),
+                    circle_radius: circle.map(|c| c.0),
+                    circle_phase: circle.map(|c| c.1),
+                })
+            })
+            .collect()
+    }
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -163,6 +207,10 @@ pub struct Summary {
     /// (`kind` `constant` or `piecewise`; waypoints as their segments).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub leader_profile: Option<flock::leader::LeaderProfile>,
+    /// The moving obstacles and their paths (absent when every obstacle
+    /// is static).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub obstacle_paths: Vec<ObstacleMotion>,
     /// Number of steps logged (t_0 … t_last).
     pub steps_logged: u64,
     pub t_end: f64,

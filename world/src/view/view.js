@@ -179,7 +179,8 @@ function drawScene() {
     });
     g.stroke();
   }
-  info.obstacles.forEach(([x, y, r]) => {
+  // where the obstacles are at this step (moving ones on their paths)
+  (f.obstacles || info.obstacles).forEach(([x, y, r]) => {
     g.fillStyle = '#555'; g.beginPath(); g.arc(T.X(x), T.Y(y), r * T.s, 0, 2 * Math.PI); g.fill();
   });
   if ($('links').checked) {

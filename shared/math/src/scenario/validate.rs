@@ -267,15 +267,16 @@ fn obstacles(obstacles: &[Obstacle]) -> Result<(), Invalid> {
     Ok(())
 }
 
-/// `[obstacles.path]`: a finite velocity (line); a finite centre within the
-/// coordinate bound, other than the obstacle's, and a finite rate (circle).
+/// `[obstacles.path]`: a finite heading and speed (line); a finite centre
+/// within the coordinate bound, other than the obstacle's, and a finite
+/// rate (circle).
 fn obstacle_path(key: &str, start: [f64; 2], p: &ObstaclePath) -> Result<(), Invalid> {
     match *p {
-        ObstaclePath::Line { velocity: v } => {
-            finite(&format!("{key}.velocity"), v[0])?;
-            finite(&format!("{key}.velocity"), v[1])
+        ObstaclePath::Line { theta, v } => {
+            finite(&format!("{key}.theta"), theta)?;
+            finite(&format!("{key}.v"), v)
         }
-        ObstaclePath::Circle { around: c, rate } => {
+        ObstaclePath::Circle { around: c, omega } => {
             let k = format!("{key}.around");
             finite(&k, c[0])?;
             finite(&k, c[1])?;
@@ -289,7 +290,7 @@ fn obstacle_path(key: &str, start: [f64; 2], p: &ObstaclePath) -> Result<(), Inv
                      the obstacle's `centre` being where it is at t = 0",
                 );
             }
-            finite(&format!("{key}.rate"), rate)
+            finite(&format!("{key}.omega"), omega)
         }
     }
 }

@@ -126,13 +126,14 @@ fn leader(t: &Value, l: [f64; 3], radius: f64) -> Value {
 }
 
 fn obstacles(t: &Value, sc: &Scenario, f: &Frame) -> Value {
-    let cylinders: Vec<Value> = sc
+    // where each obstacle is at this frame's step (moving ones move)
+    let cylinders: Vec<Value> = f
         .obstacles
         .iter()
-        .map(|o| {
+        .map(|&[x, y, r]| {
             json!({
-                "pose": pose(o.centre[0], o.centre[1], HEIGHT / 2.0, 0.0),
-                "size": {"x": 2.0 * o.radius, "y": 2.0 * o.radius, "z": HEIGHT},
+                "pose": pose(x, y, HEIGHT / 2.0, 0.0),
+                "size": {"x": 2.0 * r, "y": 2.0 * r, "z": HEIGHT},
                 "bottom_scale": 1.0, "top_scale": 1.0,
                 "color": color([0.3, 0.3, 0.3], 1.0)
             })

@@ -138,7 +138,7 @@ where
     let pts: Vec<P> = robots.iter().map(|r| (r.x, r.y)).collect();
     let leader = leader_at(run, s.t);
     let (pw, ph) = plot_pixels(&area);
-    let view = frame(run, &pts, leader).equal_aspect(pw, ph);
+    let view = frame(run, &pts, leader, s.t).equal_aspect(pw, ph);
     let c = xy_chart(
         &area,
         None,
@@ -155,7 +155,7 @@ where
         r_b: run.geo.r_b,
     };
     let plane = c.plotting_area();
-    let obstacle_shown = obstacles(plane, run, &scene.view)?;
+    let obstacle_shown = obstacles(plane, run, &scene.view, s.t)?;
     if let Some(r_s) = run.geo.r_s {
         sensing(plane, &scene, r_s)?;
     }
@@ -165,8 +165,8 @@ where
 }
 
 /// The region to show: the flock and the leader with a margin, and whole
-/// every obstacle within sensing reach of them.
-fn frame(run: &Run, pts: &[P], leader: Option<(f64, f64, f64)>) -> Rect {
+/// every obstacle within sensing reach of them (where it is at t).
+fn frame(run: &Run, pts: &[P], leader: Option<(f64, f64, f64)>, t: f64) -> Rect {
     let g = &run.geo;
     let r_b = g.r_b;
     let mut bbox =
@@ -179,7 +179,7 @@ fn frame(run: &Run, pts: &[P], leader: Option<(f64, f64, f64)>) -> Rect {
     let extent = (bbox.x1 - bbox.x0).max(bbox.y1 - bbox.y0);
     bbox = bbox.grow((0.12 * extent).max(3.0 * r_b).max(0.5));
     let reach = g.r_s.unwrap_or(2.0);
-    for &(c, r) in &g.obstacles {
+    for (c, r) in g.obstacles_at(t) {
         if bbox.distance(c) < r + reach {
             bbox = bbox.union(
                 Rect {
@@ -195,17 +195,19 @@ fn frame(run: &Run, pts: &[P], leader: Option<(f64, f64, f64)>) -> Rect {
     bbox
 }
 
-/// The obstacles, clipped to the view; whether any shows.
+/// The obstacles where they are at t, clipped to the view; whether any
+/// shows.
 fn obstacles<DB: DrawingBackend>(
     plane: &Plane<DB>,
     run: &Run,
     view: &Rect,
+    t: f64,
 ) -> Result<bool, DrawError>
 where
     DB::ErrorType: 'static,
 {
     let mut shown = false;
-    for &(ctr, r) in &run.geo.obstacles {
+    for (ctr, r) in run.geo.obstacles_at(t) {
         let poly = geom::clip_polygon(view, &geom::circle(ctr, r, 72));
         if poly.len() >= 3 {
             shown = true;

@@ -72,10 +72,10 @@ fn frame(run: &Run, leader_pts: &[P]) -> Rect {
         .flat_map(|(_, s)| s.x.iter().copied().zip(s.y.iter().copied()))
         .chain(leader_pts.iter().copied())
         .chain(
-            run.geo
-                .obstacles
-                .iter()
-                .flat_map(|&(c, r)| [(c.0 - r, c.1 - r), (c.0 + r, c.1 + r)]),
+            obstacle_track(run)
+                .into_iter()
+                .flatten()
+                .flat_map(|(c, r)| [(c.0 - r, c.1 - r), (c.0 + r, c.1 + r)]),
         );
     let bbox = Rect::around(all).unwrap_or(Rect {
         x0: -1.0,
@@ -87,16 +87,65 @@ fn frame(run: &Run, leader_pts: &[P]) -> Rect {
     bbox.grow((0.04 * extent).max(0.5))
 }
 
-/// The obstacles, every robot's path, then the leader's dotted.
+/// Where each obstacle is over the run, (centre, radius) at
+/// [`TRACK_POINTS`] times from t_first to t_last (one for a static one).
+fn obstacle_track(run: &Run) -> Vec<Vec<(P, f64)>> {
+    let (t0, t1) = (run.traj.t_first, run.traj.t_last);
+    run.geo
+        .obstacle_defs
+        .iter()
+        .map(|o| {
+            let n = if o.moves() && t1 > t0 {
+                TRACK_POINTS
+            } else {
+                1
+            };
+            (0..n)
+                .map(|k| {
+                    let t = if n == 1 {
+                        t0
+                    } else {
+                        t0 + (t1 - t0) * k as f64 / (n - 1) as f64
+                    };
+                    let d = o.at(t);
+                    ((d.centre[0], d.centre[1]), d.radius)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Points along a moving obstacle's track.
+const TRACK_POINTS: usize = 200;
+
+/// The obstacles (a moving one where it starts, its centre's track
+/// dashed and where it ends lighter), every robot's path, then the
+/// leader's dotted.
 fn paths<DB: DrawingBackend>(c: &mut Chart<'_, DB>, run: &Run, leader_pts: &[P]) -> DrawResult
 where
     DB::ErrorType: 'static,
 {
-    for &(ctr, r) in &run.geo.obstacles {
+    for track in obstacle_track(run) {
+        let Some(&(ctr, r)) = track.first() else {
+            continue;
+        };
         c.plotting_area().draw(&Polygon::new(
             geom::circle(ctr, r, 72),
             OBSTACLE.mix(0.85).filled(),
         ))?;
+        if let (true, Some(&(end, r))) = (track.len() > 1, track.last()) {
+            c.plotting_area().draw(&Polygon::new(
+                geom::circle(end, r, 72),
+                OBSTACLE.mix(0.35).filled(),
+            ))?;
+            let centres: Vec<P> = track.iter().map(|&(p, _)| p).collect();
+            c.draw_series(DashedLineSeries::new(
+                centres,
+                6,
+                4,
+                OBSTACLE.stroke_width(1),
+            ))?;
+        }
     }
     let width = curve_width(run.traj.robots.len());
     for (id, s) in &run.traj.robots {

@@ -199,6 +199,18 @@ fn lockstep_equals_in_process_ch7() {
     lockstep_matches_in_process("thesis-ch7.toml");
 }
 
+/// Three obstacles, one static, one crossing the leader's path on a line,
+/// one circling (issue 18): the world sends the agents the β-agents of the
+/// discs where they are at t_k, and lockstep equals in-process.
+#[test]
+fn lockstep_equals_in_process_with_moving_obstacles() {
+    // the discs do move in this scenario, and the flock meets them
+    let sc = flock_transport::load_scenario(&scenario("moving-obstacles.toml")).unwrap();
+    assert_eq!(sc.obstacles.iter().filter(|o| o.moves()).count(), 2);
+    assert!(sc.obstacles[1].at(8.0).centre != sc.obstacles[1].centre);
+    lockstep_matches_in_process("moving-obstacles.toml");
+}
+
 /// One neighbourhood out at a time: every agent is still served at every
 /// step, and the trajectory is the same.
 #[test]

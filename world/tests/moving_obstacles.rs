@@ -247,3 +247,26 @@ fn the_flock_avoids_an_obstacle_crossing_its_path_that_it_would_hit_unseen() {
         .fold(f64::INFINITY, f64::min);
     assert!((s.min_obstacle_clearance.unwrap() - expect).abs() < 1e-9);
 }
+
+#[test]
+fn the_study_scenarios_held_still_are_chapter_7_to_the_bit() {
+    // docs/study.md sweeps their speed from 0: that point is ch. 7 itself
+    let ch7 = std::fs::read_to_string(scenario_path("thesis-ch7.toml")).unwrap();
+    let base = run_text(&ch7, "study-ch7");
+    for (file, moving, still) in [
+        ("ch7-oncoming-obstacle.toml", "v = 1.0 }", "v = 0.0 }"),
+        (
+            "ch7-circling-obstacle.toml",
+            "omega = 0.5 }",
+            "omega = 0.0 }",
+        ),
+    ] {
+        let text = std::fs::read_to_string(scenario_path(file)).unwrap();
+        assert!(text.contains(moving), "{file}");
+        let held = run_text(&text.replace(moving, still), "study-held");
+        assert!(held.trajectory == base.trajectory, "{file}: trajectory");
+        assert!(held.metrics == base.metrics, "{file}: metrics");
+        let ran = run_text(&text, "study-moving");
+        assert!(ran.trajectory != base.trajectory, "{file}: it moves");
+    }
+}

@@ -270,3 +270,41 @@ fn the_study_scenarios_held_still_are_chapter_7_to_the_bit() {
         assert!(ran.trajectory != base.trajectory, "{file}: it moves");
     }
 }
+
+#[test]
+fn frames_read_back_show_each_disc_where_it_is_at_their_step() {
+    // the live view and MCAP draw Frame::obstacles; a run read back (as
+    // `world export --mcap` and the view's replay do) rebuilds them per step
+    let text = std::fs::read_to_string(scenario_path("moving-obstacles.toml")).unwrap();
+    let sc = flock::Scenario::from_str(&text, Path::new("moving-obstacles.toml")).unwrap();
+    let dir = tmp_dir("frames");
+    let w = World::new(sc.clone());
+    let mut out = RunOutput::create(&dir, &w, LogOptions::default()).unwrap();
+    run::run(w, &mut InProcess, &mut out, "in-process", &mut (), &|| {
+        false
+    })
+    .unwrap();
+    drop(out);
+    std::fs::write(dir.join("scenario.toml"), &text).unwrap(); // as `world run` copies it
+    let rec = world::output::recorded::Recorded::load(&dir, 250).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(rec.frames.len() >= 8, "{}", rec.frames.len());
+    for f in &rec.frames {
+        let want: Vec<[f64; 3]> = sc
+            .obstacles
+            .iter()
+            .map(|o| {
+                let d = o.at(f.t);
+                [d.centre[0], d.centre[1], d.radius]
+            })
+            .collect();
+        assert_eq!(f.obstacles, want, "t = {}", f.t);
+    }
+    let (first, last) = (&rec.frames[0], rec.frames.last().unwrap());
+    assert_eq!(
+        first.obstacles[0], last.obstacles[0],
+        "the static disc stays"
+    );
+    assert!(first.obstacles[1] != last.obstacles[1], "the line moves");
+    assert!(first.obstacles[2] != last.obstacles[2], "the circle moves");
+}

@@ -74,3 +74,14 @@ $W sweep $S/thesis-ch7.toml --seeds 1..250 --set links.hysteresis=0.3,0 \
     --set apf.bound=sigma,metres --set reading.heading_wrap=true,false \
     --set reading.navigation_degree_factor=false,true $NO_SG \
     --out $O/ch7-literal-parts --force $T
+
+# several and moving obstacles (issue 18): ch. 7's obstacle coming head-on
+# at v, or circling beside the leader's path at 2ω m/s; the shipped defaults
+$W sweep $S/ch7-oncoming-obstacle.toml --seeds 1..100 \
+    --set 'obstacles[0].path.v=0,0.5,1,2,3,4,6,8,12' --out $O/obst-oncoming-ch7 --force $T
+$W sweep $S/ch7-circling-obstacle.toml --seeds 1..100 \
+    --set 'obstacles[0].path.omega=0,0.25,0.5,1,1.5,2,3,4,6' --out $O/obst-circling-ch7 --force $T
+$W sweep $S/moving-obstacles.toml --seeds 1..100 --out $O/obst-three-ch7 --force $T
+for d in obst-oncoming-ch7 obst-circling-ch7; do
+    $W plot $O/$d --criteria completed,connectivity_kept,no_collision
+done

@@ -308,3 +308,58 @@ fn frames_read_back_show_each_disc_where_it_is_at_their_step() {
     assert!(first.obstacles[1] != last.obstacles[1], "the line moves");
     assert!(first.obstacles[2] != last.obstacles[2], "the circle moves");
 }
+
+/// `world sweep … --out <dir> --quiet` (must succeed); runs.csv's rows.
+fn sweep_rows(args: &[&str], tag: &str) -> Vec<csv::StringRecord> {
+    let out = tmp_dir(tag);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_world"))
+        .arg("sweep")
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .args(["--quiet", "--force"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = csv::Reader::from_path(out.join("runs.csv"))
+        .unwrap()
+        .records()
+        .map(|r| r.unwrap())
+        .collect();
+    let _ = std::fs::remove_dir_all(&out);
+    rows
+}
+
+#[test]
+fn a_sweep_varies_an_obstacles_speed_and_its_zero_is_the_static_run() {
+    let base = scenario_path("ch7-oncoming-obstacle.toml");
+    let ch7 = scenario_path("thesis-ch7.toml");
+    let moving = sweep_rows(
+        &[
+            base.to_str().unwrap(),
+            "--seeds",
+            "1..2",
+            "--set",
+            "obstacles[0].path.v=0,8",
+        ],
+        "sweep-v",
+    );
+    let still = sweep_rows(&[ch7.to_str().unwrap(), "--seeds", "1..2"], "sweep-ch7");
+    assert_eq!((moving.len(), still.len()), (4, 2));
+    // runs.csv: combination, the swept value, seed, then the run's figures;
+    // v = 0 is ch. 7's static disc to the last digit, v = 8 another run
+    fn figures(r: &csv::StringRecord, from: usize) -> Vec<&str> {
+        r.iter().skip(from).collect()
+    }
+    for s in 0..2 {
+        assert_eq!(&moving[s][1], "0");
+        assert_eq!(
+            figures(&moving[s], 2),
+            figures(&still[s], 1),
+            "seed {}",
+            s + 1
+        );
+        assert_eq!(&moving[2 + s][1], "8");
+        assert!(figures(&moving[2 + s], 2) != figures(&still[s], 1));
+    }
+}

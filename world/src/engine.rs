@@ -14,10 +14,13 @@
 use flock::beta::Obstacle;
 use flock::body::Body;
 use flock::control::{Algorithm, View};
+use flock::disturbance::Disturbances;
 use flock::grid::dist;
 use flock::leader::LeaderProfile;
 use flock::links::Links;
-use flock::model::{rk4_step_at, RobotState, Torque};
+use flock::model::{
+    derivative_at, derivative_forced_at, rk4_step_at, rk4_step_forced_at, RobotState, Torque,
+};
 use flock::scenario::{Sampling, Scenario};
 
 mod continuous;
@@ -157,6 +160,8 @@ pub struct World {
     pub initial_edges: Vec<(usize, usize)>,
     /// What each controller's law demanded at t_k (reset by [`World::sense`]).
     pub demand: Vec<Demand>,
+    /// The disturbances over the step from t_k (`[disturbance]`), when on.
+    pub disturbances: Option<Disturbances>,
     nb: Neighbourhoods,
     points: Vec<[f64; 2]>,
     /// (θ, sin θ, cos θ) of every robot when it was last sensed: the control
@@ -181,6 +186,7 @@ impl World {
             leader,
             initial_edges: Vec::new(),
             demand: vec![Demand::default(); n],
+            disturbances: scenario.disturbance.map(|d| Disturbances::new(d, n)),
             nb: Neighbourhoods::default(),
             points: robots.iter().map(|r| r.p()).collect(),
             headings: Vec::new(),
@@ -197,7 +203,7 @@ impl World {
         flock::hold::held_torque(
             tau,
             &self.robots[i],
-            &self.scenario.params,
+            &self.scenario.law_of(i).params,
             &self.scenario.law.safeguard,
         )
     }
@@ -327,14 +333,14 @@ impl World {
                     }
                 }
                 for (k, o) in sc.obstacles.iter().enumerate() {
-                    let b = o.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
+                    let b = o.beta_agent(me, sc.params_of(i).d, sc.reading.beta_velocity);
                     if dist(me.p(), b.p) < sc.r_s {
                         nb.bodies.push(b);
                         nb.kinds.push(NeighbourKind::Beta(k as u32));
                     }
                 }
                 for &l in &lost {
-                    let b = lost_robot_beta(sc, self.robots[l].p(), me);
+                    let b = lost_robot_beta(sc, self.robots[l].p(), me, i);
                     if dist(me.p(), b.p) < sc.r_s {
                         nb.bodies.push(b);
                         nb.kinds.push(NeighbourKind::LostRobot(l as u32));
@@ -412,7 +418,7 @@ impl World {
                     if !self.active[i] {
                         *s
                     } else {
-                        rk4_step_at(s, tau, h, &sc.params, self.heading(i))
+                        self.rk4_of(i, s, tau)
                     }
                 };
                 // each robot's step is independent: big flocks use every core
@@ -466,16 +472,45 @@ impl World {
         }
         self.robots = next;
         self.k += 1;
+        if let Some(d) = &mut self.disturbances {
+            d.advance(sc.time(self.k), h);
+        }
         Ok(())
+    }
+
+    /// One RK4 step of robot i from `s` with `tau` held: its true
+    /// parameters, and its disturbance over the step when there is one.
+    fn rk4_of(&self, i: usize, s: &RobotState, tau: Torque) -> RobotState {
+        let (h, p) = (self.scenario.step, self.scenario.params_of(i));
+        match &self.disturbances {
+            None => rk4_step_at(s, tau, h, p, self.heading(i)),
+            Some(d) => rk4_step_forced_at(s, tau, d.at(i), h, p, self.heading(i)),
+        }
+    }
+
+    /// The state derivative of robot i at `s` under `tau` (its true
+    /// parameters and disturbance), `heading` = (sin θ, cos θ) of `s`.
+    pub(crate) fn derivative_of(
+        &self,
+        i: usize,
+        s: &RobotState,
+        tau: Torque,
+        heading: (f64, f64),
+    ) -> RobotState {
+        let p = self.scenario.params_of(i);
+        match &self.disturbances {
+            None => derivative_at(s, tau, p, heading),
+            Some(d) => derivative_forced_at(s, tau, d.at(i), p, heading),
+        }
     }
 }
 
 /// The β-agent that robot `me` sees of a lost robot at `centre`: the robot
-/// seen by range only, an obstacle disc of radius r_b.
-fn lost_robot_beta(sc: &Scenario, centre: [f64; 2], me: &RobotState) -> Body {
+/// seen by range only, an obstacle disc of radius r_b (`me` is robot i).
+fn lost_robot_beta(sc: &Scenario, centre: [f64; 2], me: &RobotState, i: usize) -> Body {
     let disc = Obstacle {
         centre,
         radius: sc.params.body_radius(),
     };
-    disc.beta_agent(me, sc.params.d, sc.reading.beta_velocity)
+    disc.beta_agent(me, sc.params_of(i).d, sc.reading.beta_velocity)
 }

@@ -40,6 +40,7 @@ impl Observer {
                 mode: mode.to_string(),
                 robots: world.n(),
                 leader_profile: sc.leader.clone(),
+                robot_model: sc.robot_model.clone(),
                 steps_logged: 0,
                 t_end: 0.0,
                 completed: false,

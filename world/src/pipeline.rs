@@ -67,10 +67,10 @@ impl Controllers for InProcess {
 
     fn torques(&mut self, w: &mut World, torques: &mut [Torque]) -> Result<()> {
         let mut demand = std::mem::take(&mut w.demand);
-        let law = &w.scenario.law;
         let view = &*w;
         let one = |(i, (tau, d)): (usize, (&mut Torque, &mut Demand))| {
             if view.member(i) {
+                let law = view.scenario.law_of(i);
                 let c = command_at(law, &view.view(i), view.heading(i));
                 *tau = c.tau;
                 *d = Demand::of(&c);

@@ -10,6 +10,7 @@ pub mod angle;
 pub mod beta;
 pub mod body;
 pub mod control;
+pub mod disturbance;
 pub mod grid;
 pub mod hold;
 pub mod leader;

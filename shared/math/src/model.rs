@@ -74,7 +74,31 @@ pub fn derivative_at(
     p: &RobotParams,
     (sin, cos): (f64, f64),
 ) -> RobotState {
-    let [v_dot, omega_dot] = acceleration_of_torque(tau, s.v, s.omega, p);
+    moving(
+        s,
+        acceleration_of_torque(tau, s.v, s.omega, p),
+        p,
+        (sin, cos),
+    )
+}
+
+/// [`derivative_at`] with an external generalised force `f` = [F, T] on
+/// the robot (F \[N\] along its heading, T \[N m\] about the vertical axis):
+/// `M̃ v̇_p + Ṽ(ω) v_p = B̃ τ + f`, the reduced dynamics (4-8) with a
+/// disturbance (docs/model.md §10).
+pub fn derivative_forced_at(
+    s: &RobotState,
+    tau: Torque,
+    f: [f64; 2],
+    p: &RobotParams,
+    heading: (f64, f64),
+) -> RobotState {
+    moving(s, acceleration_forced(tau, f, s.v, s.omega, p), p, heading)
+}
+
+/// The kinematics (4-7) of a robot at `s` with the pseudo-acceleration `acc`.
+fn moving(s: &RobotState, acc: [f64; 2], p: &RobotParams, (sin, cos): (f64, f64)) -> RobotState {
+    let [v_dot, omega_dot] = acc;
     RobotState {
         x: s.v * cos - p.d * s.omega * sin,
         y: s.v * sin + p.d * s.omega * cos,
@@ -109,6 +133,25 @@ pub fn acceleration_of_torque(tau: Torque, v: f64, omega: f64, p: &RobotParams) 
     let b1 = (tau[0] + tau[1]) / p.wheel_radius;
     let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius;
     // Ṽ(ω) v_p = [−m d ω², m d ω v]
+    [
+        (b1 + md * omega * omega) / mm[0],
+        (b2 - md * omega * v) / mm[1],
+    ]
+}
+
+/// [`acceleration_of_torque`] with the external generalised force `f` =
+/// [F, T] added to B̃ τ: u = M̃⁻¹ (B̃ τ + f − Ṽ(ω) v_p).
+pub fn acceleration_forced(
+    tau: Torque,
+    f: [f64; 2],
+    v: f64,
+    omega: f64,
+    p: &RobotParams,
+) -> [f64; 2] {
+    let mm = p.mass_matrix();
+    let md = p.m * p.d;
+    let b1 = (tau[0] + tau[1]) / p.wheel_radius + f[0];
+    let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius + f[1];
     [
         (b1 + md * omega * omega) / mm[0],
         (b2 - md * omega * v) / mm[1],
@@ -159,6 +202,23 @@ pub fn rk4_step_at(
     rk4_step_with(s, h, |st| match first.take() {
         Some(sc) => derivative_at(st, tau, p, sc),
         None => derivative(st, tau, p),
+    })
+}
+
+/// [`rk4_step_at`] with the external generalised force `f` held over the
+/// step as the torque is (docs/model.md §10).
+pub fn rk4_step_forced_at(
+    s: &RobotState,
+    tau: Torque,
+    f: [f64; 2],
+    h: f64,
+    p: &RobotParams,
+    heading: (f64, f64),
+) -> RobotState {
+    let mut first = Some(heading);
+    rk4_step_with(s, h, |st| {
+        let sc = first.take().unwrap_or_else(|| st.theta.sin_cos());
+        derivative_forced_at(st, tau, f, p, sc)
     })
 }
 

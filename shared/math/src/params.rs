@@ -85,3 +85,82 @@ impl RobotParams {
         ]
     }
 }
+
+/// The parameters a robot may have of its own, in the order every seeded
+/// draw takes them (`[variation]`, `[mismatch]`): m, I, I_w, L, R, d. The
+/// body radius r_b is not among them: it is the collision metric's, one
+/// for the whole scenario (docs/model.md §10).
+pub const PARAM_KEYS: [&str; 6] = ["m", "I", "I_w", "L", "R", "d"];
+
+impl RobotParams {
+    /// m, I, I_w, L, R, d (the order of [`PARAM_KEYS`]).
+    pub fn values(&self) -> [f64; 6] {
+        [
+            self.m,
+            self.inertia,
+            self.wheel_inertia,
+            self.half_axle,
+            self.wheel_radius,
+            self.d,
+        ]
+    }
+
+    /// These parameters with m, I, I_w, L, R, d replaced by `v` (r_b kept).
+    pub fn with_values(&self, v: [f64; 6]) -> Self {
+        Self {
+            m: v[0],
+            inertia: v[1],
+            wheel_inertia: v[2],
+            half_axle: v[3],
+            wheel_radius: v[4],
+            d: v[5],
+            r_b: self.r_b,
+        }
+    }
+
+    /// Every parameter multiplied by its factor (order of [`PARAM_KEYS`]).
+    pub fn scaled(&self, factors: [f64; 6]) -> Self {
+        let v = self.values();
+        self.with_values(std::array::from_fn(|k| v[k] * factors[k]))
+    }
+}
+
+/// Some of a robot's parameters, each one replacing the scenario's: a
+/// `[[robots]]` entry's `params = { m = 7.0 }` (its true parameters) or
+/// `nominal = { … }` (what its controller believes).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamsOverride {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub m: Option<f64>,
+    #[serde(rename = "I", default, skip_serializing_if = "Option::is_none")]
+    pub inertia: Option<f64>,
+    #[serde(rename = "I_w", default, skip_serializing_if = "Option::is_none")]
+    pub wheel_inertia: Option<f64>,
+    #[serde(rename = "L", default, skip_serializing_if = "Option::is_none")]
+    pub half_axle: Option<f64>,
+    #[serde(rename = "R", default, skip_serializing_if = "Option::is_none")]
+    pub wheel_radius: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub d: Option<f64>,
+}
+
+impl ParamsOverride {
+    /// The given values, in the order of [`PARAM_KEYS`].
+    pub fn values(&self) -> [Option<f64>; 6] {
+        [
+            self.m,
+            self.inertia,
+            self.wheel_inertia,
+            self.half_axle,
+            self.wheel_radius,
+            self.d,
+        ]
+    }
+
+    /// `base` with the values this override gives.
+    pub fn apply(&self, base: &RobotParams) -> RobotParams {
+        let (o, b) = (self.values(), base.values());
+        base.with_values(std::array::from_fn(|k| o[k].unwrap_or(b[k])))
+    }
+}

@@ -76,7 +76,7 @@ pub const ROBOT: &[Range] = &[
 pub const MAX_HEADING: f64 = 1000.0;
 
 impl Range {
-    fn check(&self, v: f64) -> Result<(), Invalid> {
+    pub(crate) fn check(&self, v: f64) -> Result<(), Invalid> {
         // non-finite and wrongly signed values are the basic checks' to name
         if !v.is_finite() || v < 0.0 || (v == 0.0 && self.min > 0.0) || self.contains(v) {
             return Ok(());

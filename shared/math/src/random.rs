@@ -36,6 +36,14 @@ impl SplitMix64 {
         std::f64::consts::PI - std::f64::consts::TAU * self.next_f64()
     }
 
+    /// A generator of its own for one use of a seed (`tag` names the use,
+    /// e.g. `[variation]`): the state is the first output of
+    /// `SplitMix64::new(seed ^ tag)`, so that sections given the same seed
+    /// draw unrelated numbers, and none repeats `[random]`'s stream.
+    pub fn stream(seed: u64, tag: u64) -> Self {
+        Self::new(Self::new(seed ^ tag).next_u64())
+    }
+
     /// Uniform in [−a, a).
     pub fn symmetric(&mut self, a: f64) -> f64 {
         a * (2.0 * self.next_f64() - 1.0)

@@ -4,7 +4,7 @@
 use super::{lost_robot_beta, NeighbourKind, World};
 use flock::body::Body;
 use flock::control::{torque_at, Algorithm, View};
-use flock::model::{derivative_at, rk4_combine, rk4_stage, RobotState, Torque};
+use flock::model::{rk4_combine, rk4_stage, RobotState, Torque};
 
 impl World {
     /// One classic RK4 step of the whole flock with the control law
@@ -30,7 +30,6 @@ impl World {
     pub fn continuous_step(&self, torques: &[Torque]) -> Vec<RobotState> {
         let sc = &self.scenario;
         let h = sc.step;
-        let p = &sc.params;
         let t0 = self.t();
         let y = &self.robots;
         let mut buf: Vec<Body> = Vec::with_capacity(self.nb.max_len());
@@ -40,7 +39,7 @@ impl World {
             .enumerate()
             .map(|(i, (s, &tau))| {
                 if self.active[i] {
-                    derivative_at(s, tau, p, self.heading(i))
+                    self.derivative_of(i, s, tau, self.heading(i))
                 } else {
                     RobotState::default()
                 }
@@ -93,11 +92,13 @@ impl World {
                         NeighbourKind::Leader => {
                             leader.expect("a leader neighbour needs a leader profile")
                         }
-                        NeighbourKind::Beta(k) => {
-                            sc.obstacles[k as usize].beta_agent(me, d, sc.reading.beta_velocity)
-                        }
+                        NeighbourKind::Beta(k) => sc.obstacles[k as usize].beta_agent(
+                            me,
+                            sc.params_of(i).d,
+                            sc.reading.beta_velocity,
+                        ),
                         NeighbourKind::LostRobot(l) => {
-                            lost_robot_beta(sc, states[l as usize].p(), me)
+                            lost_robot_beta(sc, states[l as usize].p(), me, i)
                         }
                     });
                 }
@@ -110,7 +111,8 @@ impl World {
                 };
                 // one sin/cos of the stage's heading for the law and the dynamics
                 let heading = me.theta.sin_cos();
-                derivative_at(me, torque_at(&sc.law, &view, heading), &sc.params, heading)
+                let tau = torque_at(sc.law_of(i), &view, heading);
+                self.derivative_of(i, me, tau, heading)
             })
             .collect()
     }

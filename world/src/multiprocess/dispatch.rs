@@ -34,7 +34,7 @@ impl MultiProcess {
             repulsive: w.repulsive(i) as u32,
             links: w.neighbourhoods().links(i) as u32,
             _pad: 0,
-            law: self.law,
+            law: *self.laws.get(i).unwrap_or(&self.law),
         };
         self.ports.send_neighbourhood(a, header, bodies)?;
         Ok(())

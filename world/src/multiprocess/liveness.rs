@@ -100,9 +100,11 @@ impl MultiProcess {
 
     pub(super) fn lost_torque(&self, w: &World, i: usize) -> Torque {
         match self.opts.lost {
-            LostPolicy::Brake | LostPolicy::Obstacle => {
-                brake_torque(&w.robots[i], self.opts.brake_time, &w.scenario.params)
-            }
+            LostPolicy::Brake | LostPolicy::Obstacle => brake_torque(
+                &w.robots[i],
+                self.opts.brake_time,
+                &w.scenario.law_of(i).params,
+            ),
             LostPolicy::Coast | LostPolicy::Remove => [0.0, 0.0],
         }
     }

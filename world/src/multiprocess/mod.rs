@@ -118,6 +118,9 @@ pub struct MultiProcess {
     ports: Box<dyn Ports>,
     opts: Options,
     law: WireLaw,
+    /// Each robot's own law, by index (docs/model.md §10); empty when
+    /// every robot's is `law`.
+    laws: Vec<WireLaw>,
     roster: roster::Roster,
     leader: leader_link::LeaderLink,
     counters: Counters,
@@ -209,6 +212,7 @@ impl MultiProcess {
         let window = opts.window.to_string();
         Ok(MultiProcess {
             law: WireLaw::from(&sc.law),
+            laws: sc.laws.iter().map(WireLaw::from).collect(),
             ports,
             roster: roster::Roster::new(&sc.ids),
             leader: leader_link::LeaderLink::default(),

@@ -268,7 +268,7 @@ fn betas(w: &World) -> Vec<[f64; 2]> {
     for i in (0..w.n()).filter(|&i| w.member(i)) {
         let me = &w.robots[i];
         for o in &sc.obstacles {
-            let b = o.beta_agent(me, sc.params.d, sc.reading.beta_velocity);
+            let b = o.beta_agent(me, sc.params_of(i).d, sc.reading.beta_velocity);
             if flock::grid::dist(me.p(), b.p) < sc.r_s {
                 out.push(b.p);
             }

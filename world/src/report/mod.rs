@@ -163,6 +163,10 @@ pub struct Summary {
     /// (`kind` `constant` or `piecewise`; waypoints as their segments).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub leader_profile: Option<flock::leader::LeaderProfile>,
+    /// Unlike robots (docs/model.md §10): own parameters, `[variation]`,
+    /// `[mismatch]`, `[disturbance]`, seeds resolved; absent when all off.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub robot_model: Option<flock::scenario::RobotModel>,
     /// Number of steps logged (t_0 … t_last).
     pub steps_logged: u64,
     pub t_end: f64,

@@ -3,10 +3,11 @@
 //! validated into a [`super::Scenario`].
 
 use super::leader_cfg::LeaderCfg;
+pub use super::unlike::{DisturbanceCfg, MismatchCfg, VariationCfg};
 use crate::beta::{BetaVelocity, Obstacle};
 use crate::control::{Algorithm, Gains};
 use crate::metrics::ConnectivityMeasure;
-use crate::params::RobotParams;
+use crate::params::{ParamsOverride, RobotParams};
 use crate::potential::{Apf1Argument, Apf2Bound};
 use crate::safeguard::SafeguardCfg;
 use serde::{Deserialize, Serialize};
@@ -72,6 +73,15 @@ pub struct ScenarioFile {
     pub lattice: Option<Lattice>,
     #[serde(default)]
     pub processes: ProcessesCfg,
+    /// Seeded spread of the robots' true parameters (docs/model.md §10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variation: Option<VariationCfg>,
+    /// Seeded error of what the controllers believe (docs/model.md §10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mismatch: Option<MismatchCfg>,
+    /// Bounded force/torque disturbances (docs/model.md §10).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbance: Option<DisturbanceCfg>,
 }
 
 /// What happens to a robot whose controller (agent process) is gone.
@@ -287,6 +297,13 @@ pub struct RobotInit {
     pub v: f64,
     #[serde(default)]
     pub omega: f64,
+    /// This robot's true parameters where they differ from `[robot]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub params: Option<ParamsOverride>,
+    /// What this robot's controller believes where it differs from the
+    /// robot's true parameters (model mismatch).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nominal: Option<ParamsOverride>,
 }
 
 /// N robots on a square lattice (for scale runs); headings from `[random]`.

@@ -12,16 +12,19 @@ mod file;
 mod leader_cfg;
 mod locate;
 mod robots;
+mod unlike;
 mod validate;
 
 pub use file::*;
 pub use leader_cfg::{CircleCfg, Direction, LeaderCfg, Point, SegmentCfg, MAX_TIME};
 pub use locate::locate;
 use locate::{anchor_line, error_key, line_col};
+pub use unlike::RobotModel;
 pub use validate::Invalid;
 
 use crate::beta::Obstacle;
 use crate::control::{Algorithm, Law};
+use crate::disturbance::DisturbanceSpec;
 use crate::leader::LeaderProfile;
 use crate::model::RobotState;
 use crate::params::RobotParams;
@@ -48,6 +51,16 @@ pub struct Scenario {
     pub initial: Vec<RobotState>,
     pub leader: Option<LeaderProfile>,
     pub obstacles: Vec<Obstacle>,
+    /// Each robot's true parameters, by index; empty when every robot has
+    /// `params` (docs/model.md §10). Read through [`Scenario::params_of`].
+    pub true_params: Vec<RobotParams>,
+    /// Each robot's control law (its nominal parameters), by index; empty
+    /// when every robot's is `law`. Read through [`Scenario::law_of`].
+    pub laws: Vec<Law>,
+    /// The bounded disturbances, when on.
+    pub disturbance: Option<DisturbanceSpec>,
+    /// The unlike-robot settings for the report; `None` when all are off.
+    pub robot_model: Option<RobotModel>,
 }
 
 /// Why a scenario was refused.
@@ -114,6 +127,16 @@ impl Scenario {
     /// `default_name` when the file gives no name).
     pub fn resolve(file: ScenarioFile, default_name: &str) -> Result<Self, Invalid> {
         validate::resolve(file, default_name)
+    }
+
+    /// Robot i's true parameters: what the world integrates it with.
+    pub fn params_of(&self, i: usize) -> &RobotParams {
+        self.true_params.get(i).unwrap_or(&self.params)
+    }
+
+    /// Robot i's control law, with the parameters its controller believes.
+    pub fn law_of(&self, i: usize) -> &Law {
+        self.laws.get(i).unwrap_or(&self.law)
     }
 
     pub fn n(&self) -> usize {

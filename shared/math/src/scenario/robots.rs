@@ -34,6 +34,8 @@ fn lattice(lat: &Lattice) -> Result<Vec<RobotInit>, Invalid> {
             theta: Some(0.0),
             v: 0.0,
             omega: 0.0,
+            params: None,
+            nominal: None,
         })
         .collect())
 }

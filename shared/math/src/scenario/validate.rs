@@ -294,7 +294,17 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
         params: p,
         safeguard,
     };
+    let unlike = super::unlike::resolve(&file, &inits, &p)?;
+    let laws = unlike
+        .nominal
+        .iter()
+        .map(|&params| Law { params, ..law })
+        .collect();
     Ok(Scenario {
+        true_params: unlike.true_params,
+        laws,
+        disturbance: unlike.disturbance,
+        robot_model: unlike.model,
         name: file
             .name
             .clone()

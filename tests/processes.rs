@@ -194,6 +194,37 @@ fn lockstep_equals_in_process_with_a_piecewise_leader() {
     lockstep_of_matches_in_process("ch6-piecewise", &scen, &[]);
 }
 
+/// Unlike robots (docs/model.md §10) across processes: the world integrates
+/// the true parameters (a seeded spread, one robot's own) and a random-walk
+/// disturbance, each agent controls with the nominal parameters it is sent
+/// (a 20 % mismatch, one robot's own): the lockstep run is the in-process
+/// one to the byte.
+#[test]
+fn lockstep_equals_in_process_with_mismatch_and_disturbance() {
+    let dir = TempDir::new("unlike-robots");
+    let text = std::fs::read_to_string(scenario("thesis-ch7.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 3.0")
+        .replacen(
+            "id = 3\n",
+            "id = 3\nparams = { m = 8.0 }\nnominal = { I = 0.08 }\n",
+            1,
+        );
+    let text = format!(
+        "{text}\n[variation]\nm = 0.1\nL = 0.05\n\n[mismatch]\nrelative = 0.2\n\n\
+         [disturbance]\nkind = \"random_walk\"\nforce = 1.5\ntorque = 0.2\ntime_constant = 0.5\n\
+         seed = 7\n"
+    );
+    let scen = dir.path().join("ch7-unlike.toml");
+    std::fs::write(&scen, &text).unwrap();
+    // all of it is in play: per-robot true and nominal parameters, a walk
+    let sc = flock_transport::load_scenario(&scen).unwrap();
+    assert_eq!((sc.true_params.len(), sc.laws.len()), (sc.n(), sc.n()));
+    assert!((0..sc.n()).all(|i| sc.law_of(i).params != *sc.params_of(i)));
+    assert!(sc.disturbance.is_some());
+    lockstep_of_matches_in_process("ch7-unlike", &scen, &[]);
+}
+
 #[test]
 fn lockstep_equals_in_process_ch7() {
     lockstep_matches_in_process("thesis-ch7.toml");

@@ -713,6 +713,83 @@ fn cases() -> Vec<Case> {
             "guard.max_yaw_rate",
             "inf",
         ),
+        // unlike robots (docs/model.md §10)
+        case(
+            "mismatch of 150 %",
+            ch5().append(&["[mismatch]", "relative = 1.5"], 1),
+            "mismatch.relative",
+            "[0, 1)",
+        ),
+        case(
+            "unknown key in [mismatch]",
+            ch5().append(&["[mismatch]", "relativ = 0.1"], 1),
+            "mismatch.relativ",
+            "unknown key",
+        ),
+        case(
+            "negative spread of the mass",
+            ch5().append(&["[variation]", "m = -0.1"], 1),
+            "variation.m",
+            "[0, 1)",
+        ),
+        case(
+            "a robot of zero mass",
+            ch5().add("robots#3", "params = { m = 0.0 }"),
+            "robots[id=3].params.m",
+            "> 0",
+        ),
+        case(
+            "a nominal wheel radius of 500 m",
+            ch5().add("robots#3", "nominal = { R = 500.0 }"),
+            "robots[id=3].nominal.R",
+            "",
+        ),
+        case(
+            "unknown parameter of a robot",
+            ch5().add("robots#3", "params = { mass = 7.0 }"),
+            "robots[id=3].params.mass",
+            "unknown key",
+        ),
+        case(
+            "unknown disturbance kind",
+            ch5().append(&["[disturbance]", "kind = \"gusts\"", "force = 1.0"], 1),
+            "disturbance.kind",
+            "unknown variant",
+        ),
+        case(
+            "negative disturbance amplitude",
+            ch5().append(&["[disturbance]", "kind = \"constant\"", "force = -1.0"], 2),
+            "disturbance.force",
+            "≥ 0",
+        ),
+        case(
+            "frequency of a constant disturbance",
+            ch5().append(
+                &[
+                    "[disturbance]",
+                    "kind = \"constant\"",
+                    "force = 1.0",
+                    "frequency = 2.0",
+                ],
+                3,
+            ),
+            "disturbance.frequency",
+            "sinusoid",
+        ),
+        case(
+            "random walk faster than a step",
+            ch5().append(
+                &[
+                    "[disturbance]",
+                    "kind = \"random_walk\"",
+                    "torque = 0.1",
+                    "time_constant = 0.001",
+                ],
+                3,
+            ),
+            "disturbance.time_constant",
+            "one step",
+        ),
     ]
 }
 

@@ -238,3 +238,25 @@ fn a_disturbance_is_added_to_the_step_within_its_bound_and_follows_its_seed() {
         );
     }
 }
+
+#[test]
+fn the_example_scenario_runs_and_its_summary_records_the_settings() {
+    let text = scenario_text("unlike-robots.toml");
+    let sc = scenario(&text);
+    let i = sc.ids.iter().position(|&id| id == 3).unwrap();
+    // robot 3's load: its true mass is 8 kg (spread by ±10 %), its
+    // controller's 6.64 kg (off by ±10 %)
+    assert!((sc.params_of(i).m / 8.0 - 1.0).abs() < 0.1);
+    assert!((sc.law_of(i).params.m / 6.64 - 1.0).abs() < 0.1);
+    let (_, s) = run_text(&text, "example");
+    assert_eq!(s["completed"], true);
+    let m = &s["robot_model"];
+    assert_eq!(
+        (m["own_params"].as_u64(), m["own_nominal"].as_u64()),
+        (Some(1), Some(1))
+    );
+    assert_eq!(m["variation"]["m"], 0.1);
+    assert_eq!(m["mismatch"]["relative"], 0.1);
+    assert_eq!(m["disturbance"]["kind"], "random_walk");
+    assert_eq!(m["disturbance"]["time_constant"], 1.0);
+}

@@ -240,6 +240,14 @@ fn a_disturbance_is_added_to_the_step_within_its_bound_and_follows_its_seed() {
 }
 
 #[test]
+fn a_disturbance_without_a_kind_is_constant() {
+    let sc = scenario(&ch(5, "[disturbance]\nforce = 1.0\n"));
+    let d = sc.disturbance.expect("on");
+    assert_eq!(d.kind, flock::disturbance::DisturbanceKind::Constant);
+    assert_eq!((d.force, d.torque), (1.0, 0.0));
+}
+
+#[test]
 fn the_example_scenario_runs_and_its_summary_records_the_settings() {
     let text = scenario_text("unlike-robots.toml");
     let sc = scenario(&text);

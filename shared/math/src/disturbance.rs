@@ -25,10 +25,11 @@ use serde::{Deserialize, Serialize};
 pub const TAG: u64 = u64::from_be_bytes(*b"disturbe");
 
 /// How a disturbance evolves.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum DisturbanceKind {
-    /// A seeded constant per robot.
+    /// A seeded constant per robot (the default).
+    #[default]
     Constant,
     /// A bounded random walk, reflected at the amplitude.
     RandomWalk,

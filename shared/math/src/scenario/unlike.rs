@@ -74,6 +74,9 @@ pub struct MismatchCfg {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DisturbanceCfg {
+    /// Default `constant` (so that `world sweep --set disturbance.force=…`
+    /// is a valid scenario on its own).
+    #[serde(default)]
     pub kind: DisturbanceKind,
     /// A_F \[N\] (≥ 0).
     #[serde(default)]

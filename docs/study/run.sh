@@ -74,3 +74,32 @@ $W sweep $S/thesis-ch7.toml --seeds 1..250 --set links.hysteresis=0.3,0 \
     --set apf.bound=sigma,metres --set reading.heading_wrap=true,false \
     --set reading.navigation_degree_factor=false,true $NO_SG \
     --out $O/ch7-literal-parts --force $T
+
+# unlike robots (docs/model.md §10): the controllers' relative model error,
+# and bounded disturbances (force along the heading; yaw torque) of each kind
+for c in 5 6 7; do
+    $W sweep $S/thesis-ch$c.toml --seeds 1..100 \
+        --set mismatch.relative=0,0.05,0.1,0.15,0.2,0.25,0.3,0.5,0.7,0.9 \
+        --out $O/mismatch-ch$c --force $T
+    $W sweep $S/thesis-ch$c.toml --seeds 1..100 \
+        --set disturbance.kind=constant,random_walk,sinusoid \
+        --set disturbance.force=0,1,3,10,30,100,300 --out $O/disturbance-force-ch$c --force $T
+    $W sweep $S/thesis-ch$c.toml --seeds 1..100 \
+        --set disturbance.kind=constant,random_walk,sinusoid \
+        --set disturbance.torque=0,0.1,0.3,1,3,10,30 --out $O/disturbance-torque-ch$c --force $T
+done
+
+# their figures (world plot): the three chapters on one figure per criterion;
+# per chapter, the three kinds of disturbance
+$W plot --compare $O/mismatch-ch5 $O/mismatch-ch6 $O/mismatch-ch7 --x mismatch.relative \
+    --criteria success,connectivity_kept,consensus,diverged --out $O/mismatch-figures
+for q in force torque; do
+    $W plot --compare $O/disturbance-$q-ch5 $O/disturbance-$q-ch6 $O/disturbance-$q-ch7 \
+        --x disturbance.$q --where disturbance.kind=random_walk \
+        --criteria success,connectivity_kept,no_collision,consensus \
+        --out $O/disturbance-$q-figures
+    for c in 5 6 7; do
+        $W plot $O/disturbance-$q-ch$c --x disturbance.$q --series disturbance.kind \
+            --criteria consensus,connectivity_kept
+    done
+done

@@ -516,3 +516,50 @@ fn three_shards_merged_are_the_whole_sweep_byte_for_byte() {
     refused(&[other, shard(2), shard(3)], "shards of different sweeps");
     refused(&[t.join("whole")], "not a shard");
 }
+
+/// Unlike robots (docs/model.md §10) are sweepable: `mismatch.relative` and
+/// `disturbance.force` (its kind by default `constant`) are keys like any
+/// other; a zero is the plain run, a non-zero value changes every run, and
+/// the seeds draw the errors as they draw the headings.
+#[test]
+fn mismatch_and_disturbance_are_sweepable_and_zero_is_the_plain_run() {
+    let tmp = Tmp::new("unlike");
+    let text = std::fs::read_to_string(scenario("thesis-ch6.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 2.0");
+    let base = tmp.join("ch6.toml");
+    std::fs::write(&base, text).unwrap();
+    let b = base.to_str().unwrap();
+    let (plain, unlike) = (tmp.join("plain"), tmp.join("unlike"));
+    sweep(&[b, "--seeds", "1..3"], &plain);
+    sweep(
+        &[
+            b,
+            "--seeds",
+            "1..3",
+            "--set",
+            "mismatch.relative=0,0.3",
+            "--set",
+            "disturbance.force=0,20",
+        ],
+        &unlike,
+    );
+    let p = read_csv(&plain.join("runs.csv"));
+    let u = read_csv(&unlike.join("runs.csv"));
+    assert_eq!(u.len(), 12);
+    let err = |r: &HashMap<String, String>| r["final_err_v"].clone();
+    for (k, row) in u.iter().enumerate() {
+        let (e, f) = (&row["mismatch.relative"], &row["disturbance.force"]);
+        let seed = &row["seed"];
+        let same = p.iter().find(|r| &r["seed"] == seed).unwrap();
+        if e == "0" && f == "0" {
+            assert_eq!(err(row), err(same), "row {k}: all off is the plain run");
+        } else {
+            assert_ne!(
+                err(row),
+                err(same),
+                "row {k}: e = {e}, A_F = {f} changes it"
+            );
+        }
+    }
+}

@@ -41,6 +41,7 @@ impl Observer {
                 robots: world.n(),
                 leader_profile: sc.leader.clone(),
                 obstacle_paths: crate::report::ObstacleMotion::of(&sc.obstacles),
+                robot_model: sc.robot_model.clone(),
                 steps_logged: 0,
                 t_end: 0.0,
                 completed: false,

@@ -13,6 +13,7 @@
 
 use flock::beta::Obstacle;
 use flock::body::Body;
+use flock::channel::{Channel, Sender};
 use flock::control::{Algorithm, View};
 use flock::grid::dist;
 use flock::leader::LeaderProfile;
@@ -163,12 +164,18 @@ pub struct World {
     /// law and the first RK4 stage at t_k share them.
     headings: Vec<(f64, f64, f64)>,
     sensed: bool,
+    /// Dropout, delay and noise of what robots receive (`[communication]`;
+    /// `None` without it: every neighbour as it is).
+    channel: Option<Channel>,
 }
 
 impl World {
     pub fn new(scenario: Scenario) -> Self {
         let robots = scenario.initial.clone();
         let n = robots.len();
+        let channel = scenario
+            .communication
+            .map(|c| Channel::new(c, scenario.step, scenario.params.d));
         let leader = scenario
             .leader
             .as_ref()
@@ -186,6 +193,7 @@ impl World {
             headings: Vec::new(),
             robots,
             sensed: false,
+            channel,
             scenario,
         }
     }
@@ -312,18 +320,35 @@ impl World {
         let lost: Vec<usize> = (0..self.robots.len())
             .filter(|&l| self.active[l] && self.as_obstacle[l])
             .collect();
+        let k = self.k;
+        let mut channel = self.channel.as_mut();
+        if let Some(c) = channel.as_deref_mut() {
+            c.record(k, self.robots.iter().map(Body::of_robot), self.leader);
+        }
+        // what robot i receives of sender s, whose true body is `truth`
+        let mut receive = |i: usize, s: Sender, truth: Body| match channel.as_deref_mut() {
+            None => Some(truth),
+            Some(c) => c.receive(k, i as u32, s),
+        };
         for i in 0..self.robots.len() {
             if self.active[i] && !self.as_obstacle[i] {
                 let me = &self.robots[i];
-                // order: linked robots by index, the leader, the β-agents
+                // order: linked robots by index, the leader, the β-agents;
+                // who is linked, and whether the leader is in range, are the
+                // world's truth, what robot i has of them is the channel's
                 for &j in self.links.neighbours(i) {
-                    nb.bodies.push(Body::of_robot(&self.robots[j as usize]));
-                    nb.kinds.push(NeighbourKind::Robot(j));
+                    let truth = Body::of_robot(&self.robots[j as usize]);
+                    if let Some(b) = receive(i, Sender::Robot(j), truth) {
+                        nb.bodies.push(b);
+                        nb.kinds.push(NeighbourKind::Robot(j));
+                    }
                 }
                 if let (true, Some(l)) = (leader_seen, self.leader) {
                     if dist(me.p(), l.p) < sc.r_s {
-                        nb.bodies.push(l);
-                        nb.kinds.push(NeighbourKind::Leader);
+                        if let Some(b) = receive(i, Sender::Leader, l) {
+                            nb.bodies.push(b);
+                            nb.kinds.push(NeighbourKind::Leader);
+                        }
                     }
                 }
                 for (k, o) in sc.obstacles.iter().enumerate() {

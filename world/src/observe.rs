@@ -3,6 +3,7 @@
 use crate::engine::{Divergence, NeighbourKind, World};
 use flock::angle::wrap;
 use flock::body::Body;
+use flock::grid::dist;
 use flock::metrics::{
     adjacency_rank_connectivity, cohesive_radius, components, flock_consensus, leader_consensus,
     relative_connectivity, ConnectivityMeasure, ConsensusErrors, SettleTime,
@@ -40,6 +41,10 @@ impl Observer {
                 mode: mode.to_string(),
                 robots: world.n(),
                 leader_profile: sc.leader.clone(),
+                communication: sc
+                    .communication
+                    .as_ref()
+                    .map(crate::report::CommunicationReport::of),
                 steps_logged: 0,
                 t_end: 0.0,
                 completed: false,
@@ -282,14 +287,20 @@ pub fn lyapunov(w: &World) -> f64 {
         }
         let me = &w.robots[i];
         let mut v = 0.0;
-        for (b, k) in nb.bodies(i).iter().zip(nb.kinds(i)) {
-            let th = match *k {
-                NeighbourKind::Robot(j) if (j as usize) < i => continue,
-                NeighbourKind::Robot(_) => Some(b.theta),
-                NeighbourKind::Leader => Some(th0),
-                NeighbourKind::Beta(_) | NeighbourKind::LostRobot(_) => None,
-            };
-            let pij = [me.x - b.p[0], me.y - b.p[1]];
+        // the true states (not what robot i received through
+        // `[communication]`): its links and the leader from the world, in
+        // the neighbourhood's order, then the β-agents
+        let links = w.links.neighbours(i).iter().filter(|&&j| j as usize > i);
+        let robots = links.map(|&j| (w.robots[j as usize].p(), Some(w.robots[j as usize].theta)));
+        let leader = w
+            .leader
+            .filter(|l| sc.algorithm.has_leader() && dist(me.p(), l.p) < sc.r_s)
+            .map(|l| (l.p, Some(th0)));
+        let betas = nb.bodies(i).iter().zip(nb.kinds(i)).filter_map(|(b, k)| {
+            matches!(k, NeighbourKind::Beta(_) | NeighbourKind::LostRobot(_)).then_some((b.p, None))
+        });
+        for (p, th) in robots.chain(leader).chain(betas) {
+            let pij = [me.x - p[0], me.y - p[1]];
             v += law.apf.phi_of(pij);
             if let Some(th) = th {
                 let a = sigma_norm(pij, law.epsilon);

@@ -9,6 +9,7 @@
 pub mod angle;
 pub mod beta;
 pub mod body;
+pub mod channel;
 pub mod control;
 pub mod grid;
 pub mod hold;

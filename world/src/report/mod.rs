@@ -152,6 +152,25 @@ pub struct DemandReport {
     pub safeguard_robot_steps: u64,
 }
 
+/// `summary.json`'s `communication`: the settings and the long-run loss
+/// they give.
+#[derive(Debug, Clone, Serialize)]
+pub struct CommunicationReport {
+    #[serde(flatten)]
+    pub settings: flock::channel::Communication,
+    /// Long-run fraction of messages lost (`Dropout::mean_loss`).
+    pub mean_loss: f64,
+}
+
+impl CommunicationReport {
+    pub fn of(c: &flock::channel::Communication) -> Self {
+        Self {
+            settings: *c,
+            mean_loss: c.dropout.mean_loss(),
+        }
+    }
+}
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -163,6 +182,11 @@ pub struct Summary {
     /// (`kind` `constant` or `piecewise`; waypoints as their segments).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub leader_profile: Option<flock::leader::LeaderProfile>,
+    /// The scenario's `[communication]` as resolved (seed, dropout with its
+    /// mean loss, delay, what is done with a lost message, noise); absent
+    /// when the section is absent or every setting in it is zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub communication: Option<CommunicationReport>,
     /// Number of steps logged (t_0 … t_last).
     pub steps_logged: u64,
     pub t_end: f64,

@@ -72,6 +72,10 @@ pub struct ScenarioFile {
     pub lattice: Option<Lattice>,
     #[serde(default)]
     pub processes: ProcessesCfg,
+    /// Dropout, delay and sensing noise of what robots receive
+    /// (docs/model.md §10).
+    #[serde(default)]
+    pub communication: Option<super::comm_cfg::CommunicationCfg>,
 }
 
 /// What happens to a robot whose controller (agent process) is gone.

@@ -8,12 +8,14 @@
 //! no I/O): `flock_transport::load_scenario` reads one and calls
 //! [`Scenario::from_str`].
 
+mod comm_cfg;
 mod file;
 mod leader_cfg;
 mod locate;
 mod robots;
 mod validate;
 
+pub use comm_cfg::{CommunicationCfg, DelayCfg, DropoutCfg, NoiseCfg, MAX_DELAY_STEPS};
 pub use file::*;
 pub use leader_cfg::{CircleCfg, Direction, LeaderCfg, Point, SegmentCfg, MAX_TIME};
 pub use locate::locate;
@@ -48,6 +50,9 @@ pub struct Scenario {
     pub initial: Vec<RobotState>,
     pub leader: Option<LeaderProfile>,
     pub obstacles: Vec<Obstacle>,
+    /// What robots receive of each other and of the leader, when any
+    /// setting of `[communication]` is not zero (docs/model.md §10).
+    pub communication: Option<crate::channel::Communication>,
 }
 
 /// Why a scenario was refused.

@@ -284,6 +284,12 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
     let leader = leader(&file)?;
     obstacles(&file.obstacles)?;
     initial_configuration(&file, &inits, &initial, leader.as_ref().map(|l| l.start()))?;
+    let communication = super::comm_cfg::communication(
+        file.communication.as_ref(),
+        file.random.as_ref(),
+        file.reading.sampling,
+        initial.len(),
+    )?;
     let p = file.robot;
     let law = Law {
         apf,
@@ -313,6 +319,7 @@ pub(super) fn resolve(file: ScenarioFile, default_name: &str) -> Result<Scenario
         initial,
         leader,
         obstacles: file.obstacles.clone(),
+        communication,
         file,
     })
 }

@@ -1108,3 +1108,23 @@ fn sigint_while_step_0_waits_for_a_first_answer_stops_the_run_after_step_0() {
     assert!(stuck.is_empty(), "still running: {stuck:?}");
     assert_clean(&run);
 }
+
+/// Issue 18: dropout (Gilbert–Elliott bursts, extrapolated), delay with
+/// jitter and sensing noise, applied by the world to the neighbourhoods it
+/// sends: the lockstep run with a seed is the in-process run with that seed.
+#[test]
+fn lockstep_equals_in_process_with_dropout_delay_and_noise() {
+    let dir = TempDir::new("communication");
+    let text = std::fs::read_to_string(scenario("thesis-ch7.toml"))
+        .unwrap()
+        .replace("duration = 20.0", "duration = 3.0")
+        + "\n[communication]\nseed = 5\nmissing = \"extrapolate\"\n\
+           [communication.dropout]\np_good_to_bad = 0.1\np_bad_to_good = 0.3\nloss_good = 0.05\n\
+           [communication.delay]\nsteps = 2\njitter = 2\n\
+           [communication.noise]\nposition = 0.01\nheading = 0.01\nv = 0.01\nomega = 0.01\n";
+    let scen = dir.path().join("ch7-communication.toml");
+    std::fs::write(&scen, &text).unwrap();
+    let sc = flock_transport::load_scenario(&scen).unwrap();
+    assert!(sc.communication.is_some());
+    lockstep_of_matches_in_process("ch7-communication", &scen, &[]);
+}

@@ -267,3 +267,24 @@ fn the_summary_records_the_settings() {
         .get("communication")
         .is_none());
 }
+
+#[test]
+fn the_example_scenario_is_chapter_6_over_a_lossy_network() {
+    let text = std::fs::read_to_string(scenario_path("lossy-ch6.toml")).unwrap();
+    let c = parse(&text).communication.expect("the section is on");
+    assert!(
+        (c.dropout.mean_loss() - 1.0 / 6.0).abs() < 1e-12,
+        "the comment's 16.7 %"
+    );
+    assert_eq!((c.delay.steps, c.delay.jitter), (2, 2));
+    // without its [communication] tables it is thesis-ch6.toml
+    let base = &text[..text.find("\n# What each robot receives").unwrap()];
+    let ch6 = std::fs::read_to_string(scenario_path("thesis-ch6.toml")).unwrap();
+    let body = |t: &str| {
+        t.lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("name"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    assert_eq!(body(base).trim_end(), body(&ch6).trim_end());
+}

@@ -74,3 +74,50 @@ $W sweep $S/thesis-ch7.toml --seeds 1..250 --set links.hysteresis=0.3,0 \
     --set apf.bound=sigma,metres --set reading.heading_wrap=true,false \
     --set reading.navigation_degree_factor=false,true $NO_SG \
     --out $O/ch7-literal-parts --force $T
+
+# issue 18, communication (docs/model.md §10), with the shipped defaults (the
+# safeguard on): Bernoulli dropout with each way of filling a lost message,
+# delay, sensing noise on the positions, bursts against independent losses
+for c in 5 6 7; do
+    $W sweep $S/thesis-ch$c.toml --seeds 1..100 \
+        --set communication.dropout.p=0,0.01,0.02,0.05,0.1,0.2,0.3,0.4,0.5 \
+        --set communication.missing=last,extrapolate,drop --out $O/dropout-ch$c --force $T
+    $W sweep $S/thesis-ch$c.toml --seeds 1..100 \
+        --set communication.delay.steps=0,1,2,3,5,7,10 --out $O/delay-ch$c --force $T
+    $W sweep $S/thesis-ch$c.toml --seeds 1..100 \
+        --set communication.noise.position=0,0.001,0.003,0.01,0.03,0.1 --out $O/noise-ch$c --force $T
+done
+# bursts (Gilbert–Elliott, loss_good = 0, loss_bad = 1): mean burst 1/p_bad_to_good
+# = 2, 10, 50 steps; the diagonal of the grid loses 20 % as p = 0.2 does
+# (a chain needs both keys in every file the sweep checks: the base file has them)
+for c in 5 6 7; do
+    B=$(mktemp --suffix=.toml)
+    cat $S/thesis-ch$c.toml - > $B <<'EOF'
+
+[communication]
+missing = "extrapolate"
+[communication.dropout]
+p_good_to_bad = 0.125
+p_bad_to_good = 0.5
+EOF
+    $W sweep $B --seeds 1..100 \
+        --set communication.dropout.p_bad_to_good=0.5,0.1,0.02 \
+        --set communication.dropout.p_good_to_bad=0.125,0.025,0.005 --out $O/bursts-ch$c --force $T
+    rm -f $B
+done
+# the figures of those sweeps (world plot; docs/study/comm-figures/)
+F=$O/comm-figures
+for c in 5 6 7; do
+    $W plot $O/dropout-ch$c --x communication.dropout.p --series communication.missing \
+        --criteria success --out $F/dropout-ch$c
+done
+$W plot --compare $O/dropout-ch5 $O/dropout-ch6 $O/dropout-ch7 --x communication.dropout.p \
+    --where communication.missing=last --criterion success --out $F/dropout
+$W plot --compare $O/delay-ch5 $O/delay-ch6 $O/delay-ch7 --x communication.delay.steps \
+    --criterion success,consensus,connectivity_kept,no_collision --out $F/delay
+$W plot --compare $O/noise-ch5 $O/noise-ch6 $O/noise-ch7 --x communication.noise.position \
+    --criterion success --out $F/noise
+for c in 5 6 7; do
+    $W plot $O/bursts-ch$c --x communication.dropout.p_good_to_bad \
+        --series communication.dropout.p_bad_to_good --criteria success,no_collision --out $F/bursts-ch$c
+done

@@ -288,3 +288,32 @@ fn the_example_scenario_is_chapter_6_over_a_lossy_network() {
     };
     assert_eq!(body(base).trim_end(), body(&ch6).trim_end());
 }
+
+#[test]
+fn a_bad_value_is_refused_with_its_key_and_line_and_exit_2() {
+    let dir = std::env::temp_dir().join(format!("flock-comm-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = text_of(
+        "thesis-ch5.toml",
+        1.0,
+        "[communication.delay]\nsteps = 2\njitter = -1\n",
+    );
+    let line = text.lines().position(|l| l.starts_with("jitter")).unwrap() + 1;
+    let scen = dir.join("bad.toml");
+    std::fs::write(&scen, &text).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_world"))
+        .args(["run", "--in-process"])
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("`communication.delay.jitter`"), "{err}");
+    assert!(
+        err.contains(&format!("bad.toml:{line}")),
+        "line {line}: {err}"
+    );
+}

@@ -169,6 +169,7 @@ pub fn describe(s: &Summary) -> String {
     describe_contacts(&mut o, s);
     describe_consensus(&mut o, s);
     describe_demand(&mut o, s);
+    describe_communication(&mut o, s);
     describe_processes(&mut o, s);
     if !s.events.is_empty() {
         use std::fmt::Write;
@@ -293,6 +294,42 @@ fn describe_demand(o: &mut String, s: &Summary) {
         peak(d.peak_torque, "N·m"),
         count(d.safeguard_steps, "step"),
         count(d.safeguard_robot_steps, "robot-step")
+    )
+    .ok();
+}
+
+/// `[communication]`, when on: what robots received (docs/model.md §10).
+fn describe_communication(o: &mut String, s: &Summary) {
+    use flock::channel::{Dropout, Missing};
+    use std::fmt::Write;
+    let Some(c) = &s.communication else { return };
+    let st = &c.settings;
+    let missing = match st.missing {
+        Missing::Last => "last state",
+        Missing::Extrapolate => "extrapolated",
+        Missing::Drop => "dropped",
+    };
+    let dropout = match st.dropout {
+        Dropout::None => "none".to_string(),
+        Dropout::Bernoulli { p } => format!("Bernoulli p = {p}"),
+        Dropout::GilbertElliott { .. } => {
+            format!(
+                "Gilbert–Elliott, long-run loss {:.1} %",
+                100.0 * c.mean_loss
+            )
+        }
+    };
+    let n = &st.noise;
+    writeln!(
+        o,
+        "  communication (seed {}): dropout {dropout}, a lost message {missing}; delay {} + 0..{} steps; noise σ position {} m, heading {} rad, v {} m/s, ω {} rad/s",
+        st.seed,
+        st.delay.steps,
+        st.delay.jitter,
+        n.position,
+        n.heading,
+        n.v,
+        n.omega
     )
     .ok();
 }

@@ -317,3 +317,29 @@ fn a_bad_value_is_refused_with_its_key_and_line_and_exit_2() {
         "line {line}: {err}"
     );
 }
+
+#[test]
+fn world_run_prints_the_settings_and_summary_json_records_them() {
+    let dir = std::env::temp_dir().join(format!("flock-comm-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scen = dir.join("lossy.toml");
+    std::fs::write(&scen, text_of("lossy-ch6.toml", 0.2, "")).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_world"))
+        .args(["run", "--in-process"])
+        .arg(&scen)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    let summary = std::fs::read_to_string(dir.join("out/summary.json")).unwrap_or_default();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("communication (seed 1): dropout Gilbert–Elliott, long-run loss 16.7 %, a lost message extrapolated; delay 2 + 0..2 steps"),
+        "{text}"
+    );
+    let j: serde_json::Value = serde_json::from_str(&summary).unwrap();
+    assert_eq!(j["communication"]["missing"], "extrapolate");
+    assert_eq!(j["communication"]["noise"]["v"], 0.02);
+}

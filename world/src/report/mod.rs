@@ -152,6 +152,25 @@ pub struct DemandReport {
     pub safeguard_robot_steps: u64,
 }
 
+/// `summary.json`'s `communication`: the settings and the long-run loss
+/// they give.
+#[derive(Debug, Clone, Serialize)]
+pub struct CommunicationReport {
+    #[serde(flatten)]
+    pub settings: flock::channel::Communication,
+    /// Long-run fraction of messages lost (`Dropout::mean_loss`).
+    pub mean_loss: f64,
+}
+
+impl CommunicationReport {
+    pub fn of(c: &flock::channel::Communication) -> Self {
+        Self {
+            settings: *c,
+            mean_loss: c.dropout.mean_loss(),
+        }
+    }
+}
+
 /// A moving obstacle as summary.json records it: its start, its path as
 /// the scenario gives it, and resolved a line's velocity or a circle's
 /// radius and phase.
@@ -207,6 +226,11 @@ pub struct Summary {
     /// (`kind` `constant` or `piecewise`; waypoints as their segments).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub leader_profile: Option<flock::leader::LeaderProfile>,
+    /// The scenario's `[communication]` as resolved (seed, dropout with its
+    /// mean loss, delay, what is done with a lost message, noise); absent
+    /// when the section is absent or every setting in it is zero.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub communication: Option<CommunicationReport>,
     /// The moving obstacles and their paths (absent when every obstacle
     /// is static).
     #[serde(skip_serializing_if = "Vec::is_empty")]

@@ -82,6 +82,10 @@ pub struct ScenarioFile {
     /// Bounded force/torque disturbances (docs/model.md §10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disturbance: Option<DisturbanceCfg>,
+    /// Dropout, delay and sensing noise of what robots receive
+    /// (docs/model.md §11).
+    #[serde(default)]
+    pub communication: Option<super::comm_cfg::CommunicationCfg>,
 }
 
 /// What happens to a robot whose controller (agent process) is gone.

@@ -8,6 +8,7 @@
 //! no I/O): `flock_transport::load_scenario` reads one and calls
 //! [`Scenario::from_str`].
 
+mod comm_cfg;
 mod file;
 mod leader_cfg;
 mod locate;
@@ -15,6 +16,7 @@ mod robots;
 mod unlike;
 mod validate;
 
+pub use comm_cfg::{CommunicationCfg, DelayCfg, DropoutCfg, NoiseCfg, MAX_DELAY_STEPS};
 pub use file::*;
 pub use leader_cfg::{CircleCfg, Direction, LeaderCfg, Point, SegmentCfg, MAX_TIME};
 pub use locate::locate;
@@ -61,6 +63,9 @@ pub struct Scenario {
     pub disturbance: Option<DisturbanceSpec>,
     /// The unlike-robot settings for the report; `None` when all are off.
     pub robot_model: Option<RobotModel>,
+    /// What robots receive of each other and of the leader, when any
+    /// setting of `[communication]` is not zero (docs/model.md §11).
+    pub communication: Option<crate::channel::Communication>,
 }
 
 /// Why a scenario was refused.

@@ -926,3 +926,48 @@ fn an_agent_dead_after_its_hello_before_step_0_is_lost_in_realtime_too() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     dead_after_hello("realtime");
 }
+
+/// `[communication]` in a realtime run (issue 18): the world puts the
+/// neighbourhoods it sends through the same channel as the in-process
+/// engine. With every message lost and `drop`, each agent sees no
+/// neighbour and no leader, so in ch. 6 every robot stays at rest where it
+/// started. If the setting were ignored, the robots would follow the leader.
+#[test]
+fn every_message_lost_in_a_realtime_run_leaves_each_robot_alone() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let run = unique_run("lost6");
+    let dir = TempDir::new("lost6");
+    let out = dir.path().join("out");
+    let scen = with_duration("thesis-ch6.toml", 2.0, dir.path());
+    let mut text = std::fs::read_to_string(&scen).unwrap();
+    text += "\n[communication]\nmissing = \"drop\"\n[communication.dropout]\np = 1.0\n";
+    std::fs::write(&scen, text).unwrap();
+    let mut procs = Procs::default();
+    start_flock(&mut procs, &scen, "realtime", &run, &out);
+    let st = procs
+        .wait("world", Duration::from_secs(120))
+        .expect("the world finishes");
+    assert!(st.success(), "{st:?}");
+    let stuck = procs.wait_all(Duration::from_secs(20));
+    assert!(stuck.is_empty(), "still running: {stuck:?}");
+    let s = summary(&out);
+    assert_eq!(s["completed"], true, "{}", s["diverged"]);
+    assert_eq!(s["communication"]["mean_loss"], 1.0);
+    assert_eq!(s["communication"]["missing"], "drop");
+    let rows = whole_rows(&out.join("trajectory.csv"));
+    let start: Vec<_> = rows.iter().filter(|r| &r[0] == "0.00").collect();
+    assert_eq!(start.len(), 10);
+    let last_t = rows.last().expect("rows")[0].to_string();
+    assert_eq!(last_t, "2.00");
+    for r in rows.iter().filter(|r| r[0] == *last_t) {
+        let r0 = start.iter().find(|s| s[1] == r[1]).expect("same robot");
+        assert_eq!(
+            (&r[2], &r[3]),
+            (&r0[2], &r0[3]),
+            "robot {} moved, though it heard nothing",
+            &r[1]
+        );
+    }
+    assert_eq!(assert_whole_run(&out, 10), 200);
+    assert_clean(&run);
+}

@@ -90,9 +90,84 @@ pub fn info(a: &InfoArgs) -> Result<i32> {
     } else if a.has_leader {
         println!("{leader}");
     } else {
-        println!("name: {}\nrun name: {run}\nalgorithm: {}\nrobots: {}\nids: {id_list}\nleader: {leader}\nobstacles: {}\nsteps: {} of {} s", sc.name, sc.algorithm.number(), sc.n(), sc.obstacles.len(), sc.steps, sc.step);
+        let moving = sc.obstacles.iter().filter(|o| o.path.is_some()).count();
+        let obstacles = match moving {
+            0 => sc.obstacles.len().to_string(),
+            m => format!("{} ({m} moving)", sc.obstacles.len()),
+        };
+        println!("name: {}\nrun name: {run}\nalgorithm: {}\nrobots: {}\nids: {id_list}\nleader: {leader}\nobstacles: {obstacles}\nsteps: {} of {} s", sc.name, sc.algorithm.number(), sc.n(), sc.steps, sc.step);
+        println!("communication: {}", communication_line(&sc));
+        println!("unlike robots: {}", unlike_line(&sc));
     }
     Ok(0)
+}
+
+/// `[communication]` in a few words ("perfect" when absent or all zero).
+fn communication_line(sc: &flock::Scenario) -> String {
+    use flock::channel::{Dropout, Missing};
+    let Some(c) = &sc.communication else {
+        return "perfect".into();
+    };
+    let dropout = match c.dropout {
+        Dropout::None => "no dropout".to_string(),
+        Dropout::Bernoulli { p } => format!("dropout p = {p}"),
+        Dropout::GilbertElliott { .. } => format!(
+            "burst dropout (long-run loss {:.1} %)",
+            100.0 * c.dropout.mean_loss()
+        ),
+    };
+    let missing = match c.missing {
+        Missing::Last => "last",
+        Missing::Extrapolate => "extrapolate",
+        Missing::Drop => "drop",
+    };
+    let n = &c.noise;
+    let noisy = [n.position, n.heading, n.v, n.omega]
+        .iter()
+        .any(|&x| x > 0.0);
+    format!(
+        "{dropout} (a lost message: {missing}), delay {} + 0..{} steps, noise {}",
+        c.delay.steps,
+        c.delay.jitter,
+        if noisy { "on" } else { "off" }
+    )
+}
+
+/// The unlike-robot settings that are on ("no" when every robot is the
+/// scenario's and its controller knows it exactly).
+fn unlike_line(sc: &flock::Scenario) -> String {
+    let Some(m) = &sc.robot_model else {
+        return "no".into();
+    };
+    let mut on = Vec::new();
+    if m.own_params > 0 {
+        on.push(format!("{} with own parameters", m.own_params));
+    }
+    if m.own_nominal > 0 {
+        on.push(format!("{} with own nominal parameters", m.own_nominal));
+    }
+    if m.variation.is_some() {
+        on.push("seeded variation".into());
+    }
+    if let Some(x) = &m.mismatch {
+        on.push(format!("mismatch {} %", 100.0 * x.relative));
+    }
+    if let Some(d) = &m.disturbance {
+        let kind = match d.kind {
+            flock::disturbance::DisturbanceKind::Constant => "constant",
+            flock::disturbance::DisturbanceKind::RandomWalk => "random-walk",
+            flock::disturbance::DisturbanceKind::Sinusoid => "sinusoidal",
+        };
+        on.push(format!(
+            "{kind} disturbance (≤ {} N, ≤ {} N m)",
+            d.force, d.torque
+        ));
+    }
+    if on.is_empty() {
+        "no".into()
+    } else {
+        on.join(", ")
+    }
 }
 
 /// Robot ids, space-separated.

@@ -199,3 +199,40 @@ fn runs_are_deterministic() {
     std::fs::remove_dir_all(a).ok();
     std::fs::remove_dir_all(b).ok();
 }
+
+/// `world info` names the issue-18 settings of a scenario: moving
+/// obstacles, an imperfect network, unlike robots; and says so when they
+/// are off.
+#[test]
+fn world_info_names_moving_obstacles_communication_and_unlike_robots() {
+    let info = |name: &str| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_world"))
+            .arg("info")
+            .arg(scenario_path(name))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let plain = info("thesis-ch7.toml");
+    for line in [
+        "obstacles: 1\n",
+        "communication: perfect\n",
+        "unlike robots: no\n",
+    ] {
+        assert!(plain.contains(line), "`{line}` not in:\n{plain}");
+    }
+    let moving = info("moving-obstacles.toml");
+    assert!(moving.contains("obstacles: 3 (2 moving)\n"), "{moving}");
+    let lossy = info("lossy-ch6.toml");
+    assert!(
+        lossy.contains("communication: burst dropout (long-run loss ")
+            && lossy.contains("(a lost message: extrapolate), delay 2 + 0..2 steps, noise on\n"),
+        "{lossy}"
+    );
+    let unlike = info("unlike-robots.toml");
+    assert!(
+        unlike.contains("unlike robots: 1 with own parameters, 1 with own nominal parameters, seeded variation, mismatch 10 %, random-walk disturbance"),
+        "{unlike}"
+    );
+}

@@ -164,16 +164,14 @@ pub(crate) struct Geometry {
     pub r_s: Option<f64>,
     /// Body radius r_b \[m\].
     pub r_b: f64,
-    /// Obstacles (centre, radius) \[m\] at t = 0.
-    pub obstacles: Vec<((f64, f64), f64)>,
     /// The scenario's obstacles with their paths (moving ones move).
-    pub obstacle_defs: Vec<flock::beta::Obstacle>,
+    pub obstacles: Vec<flock::beta::Obstacle>,
 }
 
 impl Geometry {
     /// The obstacles (centre, radius) where they are at time t.
     pub fn obstacles_at(&self, t: f64) -> Vec<((f64, f64), f64)> {
-        self.obstacle_defs
+        self.obstacles
             .iter()
             .map(|o| {
                 let d = o.at(t);
@@ -387,19 +385,13 @@ fn geometry(
             name,
             r_s: Some(sc.r_s),
             r_b: sc.params.body_radius(),
-            obstacles: sc
-                .obstacles
-                .iter()
-                .map(|o| ((o.centre[0], o.centre[1]), o.radius))
-                .collect(),
-            obstacle_defs: sc.obstacles.clone(),
+            obstacles: sc.obstacles.clone(),
         },
         None => Geometry {
             name,
             r_s: None,
             r_b: DEFAULT_BODY_RADIUS,
             obstacles: Vec::new(),
-            obstacle_defs: Vec::new(),
         },
     }
 }

@@ -92,7 +92,7 @@ fn frame(run: &Run, leader_pts: &[P]) -> Rect {
 fn obstacle_track(run: &Run) -> Vec<Vec<(P, f64)>> {
     let (t0, t1) = (run.traj.t_first, run.traj.t_last);
     run.geo
-        .obstacle_defs
+        .obstacles
         .iter()
         .map(|o| {
             let n = if o.moves() && t1 > t0 {

@@ -322,7 +322,6 @@ impl World {
         nb.bodies.clear();
         nb.kinds.clear();
         nb.offsets.push(0);
-        let leader_seen = sc.algorithm.has_leader();
         let lost: Vec<usize> = (0..self.robots.len())
             .filter(|&l| self.active[l] && self.as_obstacle[l])
             .collect();
@@ -351,12 +350,10 @@ impl World {
                         nb.kinds.push(NeighbourKind::Robot(j));
                     }
                 }
-                if let (true, Some(l)) = (leader_seen, self.leader) {
-                    if dist(me.p(), l.p) < sc.r_s {
-                        if let Some(b) = receive(i, Sender::Leader, l) {
-                            nb.bodies.push(b);
-                            nb.kinds.push(NeighbourKind::Leader);
-                        }
+                if let Some(l) = leader_in_range(sc, me, self.leader) {
+                    if let Some(b) = receive(i, Sender::Leader, l) {
+                        nb.bodies.push(b);
+                        nb.kinds.push(NeighbourKind::Leader);
                     }
                 }
                 for (k, o) in discs.iter().enumerate() {
@@ -542,6 +539,16 @@ impl World {
 fn lost_robot_beta(sc: &Scenario, centre: [f64; 2], me: &RobotState, i: usize) -> Body {
     let disc = Disc::fixed(centre, sc.params.body_radius());
     disc.beta_agent(me, sc.params_of(i).d, sc.reading.beta_velocity)
+}
+
+/// The leader as robot `me` sees it: in algorithms with a leader, when it
+/// is within R_s (the neighbourhoods' rule, and V(t)'s leader term).
+pub(crate) fn leader_in_range(
+    sc: &Scenario,
+    me: &RobotState,
+    leader: Option<Body>,
+) -> Option<Body> {
+    leader.filter(|l| sc.algorithm.has_leader() && dist(me.p(), l.p) < sc.r_s)
 }
 
 /// The scenario's obstacles at time t, in their order.

@@ -3,7 +3,6 @@
 use crate::engine::{Divergence, NeighbourKind, World};
 use flock::angle::wrap;
 use flock::body::Body;
-use flock::grid::dist;
 use flock::metrics::{
     adjacency_rank_connectivity, cohesive_radius, components, flock_consensus, leader_consensus,
     relative_connectivity, ConnectivityMeasure, ConsensusErrors, SettleTime,
@@ -296,10 +295,7 @@ pub fn lyapunov(w: &World) -> f64 {
         // the neighbourhood's order, then the β-agents
         let links = w.links.neighbours(i).iter().filter(|&&j| j as usize > i);
         let robots = links.map(|&j| (w.robots[j as usize].p(), Some(w.robots[j as usize].theta)));
-        let leader = w
-            .leader
-            .filter(|l| sc.algorithm.has_leader() && dist(me.p(), l.p) < sc.r_s)
-            .map(|l| (l.p, Some(th0)));
+        let leader = crate::engine::leader_in_range(sc, me, w.leader).map(|l| (l.p, Some(th0)));
         let betas = nb.bodies(i).iter().zip(nb.kinds(i)).filter_map(|(b, k)| {
             matches!(k, NeighbourKind::Beta(_) | NeighbourKind::LostRobot(_)).then_some((b.p, None))
         });

@@ -96,41 +96,19 @@ pub fn info(a: &InfoArgs) -> Result<i32> {
             m => format!("{} ({m} moving)", sc.obstacles.len()),
         };
         println!("name: {}\nrun name: {run}\nalgorithm: {}\nrobots: {}\nids: {id_list}\nleader: {leader}\nobstacles: {obstacles}\nsteps: {} of {} s", sc.name, sc.algorithm.number(), sc.n(), sc.steps, sc.step);
-        println!("communication: {}", communication_line(&sc));
+        println!("{}", communication_line(&sc));
         println!("unlike robots: {}", unlike_line(&sc));
     }
     Ok(0)
 }
 
-/// `[communication]` in a few words ("perfect" when absent or all zero).
+/// `[communication]` as `world run` prints it, or "communication:
+/// perfect" when absent or all zero.
 fn communication_line(sc: &flock::Scenario) -> String {
-    use flock::channel::{Dropout, Missing};
-    let Some(c) = &sc.communication else {
-        return "perfect".into();
-    };
-    let dropout = match c.dropout {
-        Dropout::None => "no dropout".to_string(),
-        Dropout::Bernoulli { p } => format!("dropout p = {p}"),
-        Dropout::GilbertElliott { .. } => format!(
-            "burst dropout (long-run loss {:.1} %)",
-            100.0 * c.dropout.mean_loss()
-        ),
-    };
-    let missing = match c.missing {
-        Missing::Last => "last",
-        Missing::Extrapolate => "extrapolate",
-        Missing::Drop => "drop",
-    };
-    let n = &c.noise;
-    let noisy = [n.position, n.heading, n.v, n.omega]
-        .iter()
-        .any(|&x| x > 0.0);
-    format!(
-        "{dropout} (a lost message: {missing}), delay {} + 0..{} steps, noise {}",
-        c.delay.steps,
-        c.delay.jitter,
-        if noisy { "on" } else { "off" }
-    )
+    match &sc.communication {
+        None => "communication: perfect".into(),
+        Some(c) => world::report::CommunicationReport::of(c).describe(),
+    }
 }
 
 /// The unlike-robot settings that are on ("no" when every robot is the

@@ -300,38 +300,10 @@ fn describe_demand(o: &mut String, s: &Summary) {
 
 /// `[communication]`, when on: what robots received (docs/model.md §11).
 fn describe_communication(o: &mut String, s: &Summary) {
-    use flock::channel::{Dropout, Missing};
     use std::fmt::Write;
-    let Some(c) = &s.communication else { return };
-    let st = &c.settings;
-    let missing = match st.missing {
-        Missing::Last => "last state",
-        Missing::Extrapolate => "extrapolated",
-        Missing::Drop => "dropped",
-    };
-    let dropout = match st.dropout {
-        Dropout::None => "none".to_string(),
-        Dropout::Bernoulli { p } => format!("Bernoulli p = {p}"),
-        Dropout::GilbertElliott { .. } => {
-            format!(
-                "Gilbert–Elliott, long-run loss {:.1} %",
-                100.0 * c.mean_loss
-            )
-        }
-    };
-    let n = &st.noise;
-    writeln!(
-        o,
-        "  communication (seed {}): dropout {dropout}, a lost message {missing}; delay {} + 0..{} steps; noise σ position {} m, heading {} rad, v {} m/s, ω {} rad/s",
-        st.seed,
-        st.delay.steps,
-        st.delay.jitter,
-        n.position,
-        n.heading,
-        n.v,
-        n.omega
-    )
-    .ok();
+    if let Some(c) = &s.communication {
+        writeln!(o, "  {}", c.describe()).ok();
+    }
 }
 
 /// A multi-process run's timing, and robots never controlled.

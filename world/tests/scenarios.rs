@@ -226,8 +226,7 @@ fn world_info_names_moving_obstacles_communication_and_unlike_robots() {
     assert!(moving.contains("obstacles: 3 (2 moving)\n"), "{moving}");
     let lossy = info("lossy-ch6.toml");
     assert!(
-        lossy.contains("communication: burst dropout (long-run loss ")
-            && lossy.contains("(a lost message: extrapolate), delay 2 + 0..2 steps, noise on\n"),
+        lossy.contains("communication (seed 1): dropout Gilbert–Elliott, long-run loss 16.7 %, a lost message extrapolated; delay 2 + 0..2 steps; noise σ position "),
         "{lossy}"
     );
     let unlike = info("unlike-robots.toml");

@@ -169,6 +169,39 @@ impl CommunicationReport {
             mean_loss: c.dropout.mean_loss(),
         }
     }
+
+    /// The settings in one line, as `world run` and `world info` print them:
+    /// `communication (seed s): dropout …, a lost message …; delay …; noise σ …`.
+    pub fn describe(&self) -> String {
+        use flock::channel::{Dropout, Missing};
+        let st = &self.settings;
+        let missing = match st.missing {
+            Missing::Last => "last state",
+            Missing::Extrapolate => "extrapolated",
+            Missing::Drop => "dropped",
+        };
+        let dropout = match st.dropout {
+            Dropout::None => "none".to_string(),
+            Dropout::Bernoulli { p } => format!("Bernoulli p = {p}"),
+            Dropout::GilbertElliott { .. } => {
+                format!(
+                    "Gilbert–Elliott, long-run loss {:.1} %",
+                    100.0 * self.mean_loss
+                )
+            }
+        };
+        let n = &st.noise;
+        format!(
+            "communication (seed {}): dropout {dropout}, a lost message {missing}; delay {} + 0..{} steps; noise σ position {} m, heading {} rad, v {} m/s, ω {} rad/s",
+            st.seed,
+            st.delay.steps,
+            st.delay.jitter,
+            n.position,
+            n.heading,
+            n.v,
+            n.omega
+        )
+    }
 }
 
 /// A moving obstacle as summary.json records it: its start, its path as

@@ -127,11 +127,22 @@ pub fn computed_torque(u: [f64; 2], v: f64, omega: f64, p: &RobotParams) -> Torq
 /// u = M̃⁻¹ (B̃ τ − Ṽ(ω) v_p) that the torque `tau` gives a robot moving at
 /// (v, ω) under the exact model.
 pub fn acceleration_of_torque(tau: Torque, v: f64, omega: f64, p: &RobotParams) -> [f64; 2] {
+    acceleration_of_input(input_force(tau, p), v, omega, p)
+}
+
+/// B̃ τ = (1/R) [τ_R + τ_L, L (τ_R − τ_L)]   (4-10)
+fn input_force(tau: Torque, p: &RobotParams) -> [f64; 2] {
+    [
+        (tau[0] + tau[1]) / p.wheel_radius,
+        p.half_axle * (tau[0] - tau[1]) / p.wheel_radius,
+    ]
+}
+
+/// u = M̃⁻¹ (b − Ṽ(ω) v_p) for the generalised input force `b` (B̃ τ, plus a
+/// disturbance when there is one): the reduced dynamics (4-8), once.
+fn acceleration_of_input([b1, b2]: [f64; 2], v: f64, omega: f64, p: &RobotParams) -> [f64; 2] {
     let mm = p.mass_matrix();
     let md = p.m * p.d;
-    // B̃ τ = (1/R) [τ_R + τ_L, L (τ_R − τ_L)]   (4-10)
-    let b1 = (tau[0] + tau[1]) / p.wheel_radius;
-    let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius;
     // Ṽ(ω) v_p = [−m d ω², m d ω v]
     [
         (b1 + md * omega * omega) / mm[0],
@@ -148,14 +159,8 @@ pub fn acceleration_forced(
     omega: f64,
     p: &RobotParams,
 ) -> [f64; 2] {
-    let mm = p.mass_matrix();
-    let md = p.m * p.d;
-    let b1 = (tau[0] + tau[1]) / p.wheel_radius + f[0];
-    let b2 = p.half_axle * (tau[0] - tau[1]) / p.wheel_radius + f[1];
-    [
-        (b1 + md * omega * omega) / mm[0],
-        (b2 - md * omega * v) / mm[1],
-    ]
+    let [b1, b2] = input_force(tau, p);
+    acceleration_of_input([b1 + f[0], b2 + f[1]], v, omega, p)
 }
 
 /// The watchdog of a motor controller whose agent is gone: computed torque

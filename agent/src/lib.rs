@@ -227,7 +227,7 @@ pub fn answer(
         t_publish_ns: monotonic_ns(),
         u_demanded: c.u_demanded,
         safeguarded: c.safeguarded as u32,
-        _pad: 0,
+        ..Default::default()
     }
 }
 

@@ -7,6 +7,12 @@
 //! - `to_world`: agent publishes → world receives the torque;
 //! - `round_trip`: world publishes → world receives the torque;
 //!
+//! for an agent on another host, behind the Zenoh bridges, `to_agent` and
+//! `to_world` each hold half of the bridges' round trip, and its hops are
+//! segments of their own, every one measured on one host's clock:
+//! `world_to_bridge`, `bridges_round_trip` (both directions between the
+//! bridges), `bridge_to_agent`, `agent_to_bridge`, `bridge_to_world`;
+//!
 //! and per step: `world_compute` (links, β-agents, metrics, logging, RK4:
 //! everything but waiting for the processes), `wait` (neighbourhoods out →
 //! last torque in, or the deadline), and in realtime mode `start_late`
@@ -17,6 +23,7 @@
 
 use crate::output::CsvOut;
 pub use crate::report::Stats;
+use flock_transport::msg::BridgeHops;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -50,13 +57,56 @@ impl Hist {
     }
 }
 
-/// The four per-agent segments.
+/// The four per-agent segments, and the bridges' hops of the exchanges
+/// that crossed to another host.
 #[derive(Debug, Clone)]
 struct Segments {
     to_agent: Hist,
     compute: Hist,
     to_world: Hist,
     round_trip: Hist,
+    hops: Option<Box<HopSegments>>,
+}
+
+/// The hops of an exchange through the Zenoh bridges: world → bridge,
+/// bridge ⇄ bridge (both ways: the hosts' clocks are never compared),
+/// bridge → agent, agent → bridge, bridge → world.
+#[derive(Debug, Clone)]
+struct HopSegments {
+    world_to_bridge: Hist,
+    bridges_round_trip: Hist,
+    bridge_to_agent: Hist,
+    agent_to_bridge: Hist,
+    bridge_to_world: Hist,
+}
+
+impl HopSegments {
+    fn new(sigfig: u8) -> Self {
+        Self {
+            world_to_bridge: Hist::new(sigfig),
+            bridges_round_trip: Hist::new(sigfig),
+            bridge_to_agent: Hist::new(sigfig),
+            agent_to_bridge: Hist::new(sigfig),
+            bridge_to_world: Hist::new(sigfig),
+        }
+    }
+    fn record(&mut self, h: &BridgeHops, world_receive: u64) {
+        self.world_to_bridge.record_ns(h.world_to_bridge);
+        self.bridges_round_trip.record_ns(h.bridges_round_trip);
+        self.bridge_to_agent.record_ns(h.bridge_to_agent);
+        self.agent_to_bridge.record_ns(h.agent_to_bridge);
+        self.bridge_to_world
+            .record_ns(world_receive.saturating_sub(h.t_bridge_publish_ns));
+    }
+    fn named(&self) -> [(&'static str, &Hist); 5] {
+        [
+            ("world_to_bridge", &self.world_to_bridge),
+            ("bridges_round_trip", &self.bridges_round_trip),
+            ("bridge_to_agent", &self.bridge_to_agent),
+            ("agent_to_bridge", &self.agent_to_bridge),
+            ("bridge_to_world", &self.bridge_to_world),
+        ]
+    }
 }
 
 impl Segments {
@@ -66,9 +116,16 @@ impl Segments {
             compute: Hist::new(sigfig),
             to_world: Hist::new(sigfig),
             round_trip: Hist::new(sigfig),
+            hops: None,
         }
     }
-    fn record(&mut self, t: &Timestamps) {
+    fn record(&mut self, t: &Timestamps, hops: Option<&BridgeHops>) {
+        if let Some(h) = hops {
+            let sigfig = self.round_trip.0.sigfig();
+            self.hops
+                .get_or_insert_with(|| Box::new(HopSegments::new(sigfig)))
+                .record(h, t.world_receive);
+        }
         self.to_agent
             .record_ns(t.agent_receive.saturating_sub(t.world_publish));
         self.compute
@@ -86,6 +143,7 @@ impl Segments {
             ("round_trip", &self.round_trip),
         ]
         .into_iter()
+        .chain(self.hops.iter().flat_map(|h| h.named()))
         .filter_map(|(k, h)| h.stats().map(|s| (k, s)))
         .collect()
     }
@@ -174,9 +232,10 @@ impl LatencyRecorder {
     }
 
     /// A torque of this step arrived from agent `a` (index).
-    pub fn exchange(&mut self, a: usize, t: Timestamps) {
-        self.run.record(&t);
-        self.per_agent[a].1.record(&t);
+    /// `hops`: the bridges' hops when it came from another host.
+    pub fn exchange(&mut self, a: usize, t: Timestamps, hops: Option<BridgeHops>) {
+        self.run.record(&t, hops.as_ref());
+        self.per_agent[a].1.record(&t, hops.as_ref());
         self.step_rt
             .push(t.world_receive.saturating_sub(t.world_publish));
         let seg = [
@@ -289,11 +348,16 @@ impl LatencyRecorder {
 }
 
 /// The segments of a step in a report's run figures, in the order printed.
-pub const SEGMENTS: [&str; 7] = [
+pub const SEGMENTS: [&str; 12] = [
     "to_agent",
     "compute",
     "to_world",
     "round_trip",
+    "world_to_bridge",
+    "bridges_round_trip",
+    "bridge_to_agent",
+    "agent_to_bridge",
+    "bridge_to_world",
     "wait",
     "world_compute",
     "start_late",
@@ -314,7 +378,7 @@ pub fn table(r: &LatencyReport) -> String {
     .ok();
     writeln!(
         o,
-        "    {:<14} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10}",
+        "    {:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>10}",
         "segment", "count", "mean", "p50", "p90", "p99", "p99.9", "max"
     )
     .ok();
@@ -322,7 +386,7 @@ pub fn table(r: &LatencyReport) -> String {
         if let Some(s) = r.run.get(key) {
             writeln!(
                 o,
-                "    {:<14} {:>9} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1}",
+                "    {:<18} {:>9} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>10.1}",
                 key, s.count, s.mean_us, s.p50_us, s.p90_us, s.p99_us, s.p999_us, s.max_us
             )
             .ok();
@@ -361,6 +425,7 @@ mod tests {
                 agent_publish: 1_012_000,
                 world_receive: 1_030_000,
             },
+            None,
         );
         r.step(0, None, 40_000, 1, 1, 0);
         let rep = r.report();
@@ -373,6 +438,40 @@ mod tests {
         assert!((rep.run["to_world"].p50_us - 18.0).abs() < 0.1);
         assert!(rep.per_agent.contains_key(&1) && !rep.per_agent.contains_key(&2));
         assert!(table(&rep).contains("round_trip"));
+        assert!(
+            !rep.run.contains_key("bridges_round_trip"),
+            "no bridge, no hops"
+        );
+    }
+
+    #[test]
+    fn the_hops_of_a_bridged_exchange_are_segments_of_their_own() {
+        let mut r = LatencyRecorder::new("realtime", "all", &[1, 2], None);
+        let hops = BridgeHops {
+            world_to_bridge: 20_000,
+            bridges_round_trip: 300_000,
+            bridge_to_agent: 15_000,
+            agent_to_bridge: 12_000,
+            t_bridge_publish_ns: 1_500_000,
+        };
+        let t = Timestamps {
+            world_publish: 1_000_000,
+            agent_receive: 1_185_000,
+            agent_publish: 1_190_000,
+            world_receive: 1_525_000,
+        };
+        r.exchange(1, t, Some(hops));
+        r.step(0, None, 40_000, 1, 0, 0);
+        let rep = r.report();
+        let p50 = |k: &str| rep.per_agent[&2][k].p50_us;
+        assert!((p50("world_to_bridge") - 20.0).abs() < 0.1);
+        // per agent: two significant figures
+        assert!((p50("bridges_round_trip") - 300.0).abs() < 3.0);
+        assert!((p50("bridge_to_agent") - 15.0).abs() < 0.1);
+        assert!((p50("agent_to_bridge") - 12.0).abs() < 0.1);
+        assert!((p50("bridge_to_world") - 25.0).abs() < 0.1);
+        assert!((rep.run["round_trip"].p50_us - 525.0).abs() < 0.5);
+        assert!(table(&rep).contains("bridges_round_trip"));
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! | 3 | [`DIVERGED`] | the run diverged (the log up to the last finite step is kept) |
 //! | 4 | [`INCOMPLETE`] | incomplete output: a write failed (every file ends at the last step they were all written at) or `world export` found a log cut short |
 //! | 5 | [`WORLD_GONE`] | an agent or the leader lost its world (it disappeared without saying the run is over) |
+//! | 6 | [`UNREACHABLE`] | a bridge could not reach the other host's bridge within its wait |
 //! | 130 | [`INTERRUPTED`] | an in-process run interrupted |
 
 /// Done.
@@ -23,6 +24,8 @@ pub const DIVERGED: i32 = 3;
 pub const INCOMPLETE: i32 = 4;
 /// The world of an agent or of the leader disappeared.
 pub const WORLD_GONE: i32 = 5;
+/// A bridge could not reach the other host's bridge within its wait.
+pub const UNREACHABLE: i32 = 6;
 /// An in-process run interrupted by SIGINT/SIGTERM (128 + SIGINT).
 pub const INTERRUPTED: i32 = 130;
 
@@ -50,6 +53,7 @@ mod tests {
             DIVERGED,
             INCOMPLETE,
             WORLD_GONE,
+            UNREACHABLE,
             INTERRUPTED,
         ];
         let mut seen = std::collections::BTreeSet::new();

@@ -19,7 +19,7 @@ use flock::potential::{Apf, Apf1Argument};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the message layouts below.
-pub const MESSAGE_VERSION: u32 = 3;
+pub const MESSAGE_VERSION: u32 = 4;
 
 /// Sender id of the world.
 pub const WORLD_ID: u32 = 0;
@@ -29,6 +29,13 @@ pub const LEADER_ID: u32 = 0;
 /// Step number of the first message a (re)started agent or leader sends: it
 /// says "I am here, with this pid" before the world asks anything.
 pub const HELLO_STEP: u64 = u64::MAX;
+
+/// Step number of a message that a relay (the Zenoh bridge) sends for a
+/// robot whose controller on another host is gone: its process died, its
+/// host's bridge died, or the link between the hosts was lost. The pid of
+/// such a controller means nothing on the world's host, so the world learns
+/// of its end from this message instead of `kill(pid, 0)`.
+pub const GONE_STEP: u64 = u64::MAX - 1;
 
 /// What the world asks of a process with a message.
 pub mod command {
@@ -79,7 +86,7 @@ impl From<WireBody> for Body {
 /// The control law's parameters as plain data, so that an agent needs
 /// nothing but its id and the run name (and is restartable at any moment).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::WireLaw::v3")]
+#[type_name("flock::WireLaw::v4")]
 #[repr(C)]
 pub struct WireLaw {
     /// 1: APF-1 on the distance, 2: APF-1 on the σ-norm, 3: APF-2.
@@ -227,7 +234,7 @@ impl WireLaw {
 /// Header of a neighbourhood message (world → agent i); the payload is the
 /// slice of `count` neighbour [`Body`]s, in the world's order.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::NeighbourhoodHeader::v3")]
+#[type_name("flock::NeighbourhoodHeader::v4")]
 #[repr(C)]
 pub struct NeighbourhoodHeader {
     pub step: u64,
@@ -259,7 +266,7 @@ pub struct NeighbourhoodHeader {
 
 /// Torque message (agent i → world) for one step.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::TorqueMsg::v3")]
+#[type_name("flock::TorqueMsg::v4")]
 #[repr(C)]
 pub struct TorqueMsg {
     /// The step whose neighbourhood this torque answers.
@@ -280,12 +287,40 @@ pub struct TorqueMsg {
     pub u_demanded: [f64; 2],
     /// 1 when the safeguard changed this torque, else 0.
     pub safeguarded: u32,
-    pub _pad: u32,
+    /// 1 when the torque came through the bridges from another host; then
+    /// `pid` is the world-side bridge's, `hops` holds the hops' durations,
+    /// and `t_receive_ns`/`t_publish_ns` are on the world's clock (each of
+    /// the two directions is given half the bridges' round trip).
+    pub bridged: u32,
+    /// The bridges' hops \[ns\]: [`BridgeHops`].
+    pub hops: BridgeHops,
+}
+
+/// How long each hop of a bridged exchange took \[ns\], every one measured
+/// on a single host's clock (the hosts' clocks are not compared), all zero
+/// for an agent on the world's host.
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("flock::BridgeHops::v4")]
+#[repr(C)]
+pub struct BridgeHops {
+    /// World published → the world-side bridge took the neighbourhood.
+    pub world_to_bridge: u64,
+    /// Between the two bridges, both ways: the world-side bridge's time
+    /// from sending the neighbourhood to receiving the torque, less the
+    /// time the remote bridge held them.
+    pub bridges_round_trip: u64,
+    /// Remote bridge took the neighbourhood → the agent received it.
+    pub bridge_to_agent: u64,
+    /// Agent published → the remote bridge took the torque.
+    pub agent_to_bridge: u64,
+    /// The world-side bridge published the torque → the world received it
+    /// is `world receive − t_bridge_publish_ns` (the world's clock).
+    pub t_bridge_publish_ns: u64,
 }
 
 /// Request to the leader process (world → leader).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::LeaderRequest::v3")]
+#[type_name("flock::LeaderRequest::v4")]
 #[repr(C)]
 pub struct LeaderRequest {
     pub step: u64,
@@ -298,7 +333,7 @@ pub struct LeaderRequest {
 
 /// The leader's state for a step (leader → world).
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::LeaderMsg::v3")]
+#[type_name("flock::LeaderMsg::v4")]
 #[repr(C)]
 pub struct LeaderMsg {
     pub step: u64,
@@ -313,7 +348,7 @@ pub struct LeaderMsg {
 /// A process that was refused tells the world so (agent → world), so that
 /// the refusal is counted and logged where the run is.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("flock::RefusalMsg::v3")]
+#[type_name("flock::RefusalMsg::v4")]
 #[repr(C)]
 pub struct RefusalMsg {
     /// The robot id it claimed.
@@ -323,6 +358,24 @@ pub struct RefusalMsg {
     pub reason: u32,
     pub _pad: u32,
     pub t_publish_ns: u64,
+}
+
+/// Why a controller on another host is gone (the `bridged` field of a
+/// [`GONE_STEP`] message).
+pub mod gone {
+    /// Its process ended (the remote bridge saw its pid gone).
+    pub const AGENT: u32 = 1;
+    /// Its host's bridge, or the link to that host, is gone.
+    pub const LINK: u32 = 2;
+
+    /// The reason in words, for the run's events.
+    pub fn describe(reason: u32) -> &'static str {
+        match reason {
+            AGENT => "controller gone on its host (seen by the bridge there)",
+            LINK => "controller unreachable: its host's bridge or the link to it is gone",
+            _ => "controller gone (its bridge says so)",
+        }
+    }
 }
 
 /// Why a process was refused.
@@ -357,8 +410,8 @@ mod tests {
     /// so bump [`MESSAGE_VERSION`] and every `::vN` type name, then pin the
     /// new layout here.
     #[test]
-    fn the_message_layouts_are_those_of_version_3() {
-        assert_eq!(MESSAGE_VERSION, 3);
+    fn the_message_layouts_are_those_of_version_4() {
+        assert_eq!(MESSAGE_VERSION, 4);
         let now = [
             layout!(WireBody; p, theta, v, omega),
             layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, lookahead_links, apf, gains, epsilon, params,
@@ -366,7 +419,9 @@ mod tests {
             layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
                 leader_broadcast, has_leader_broadcast, repulsive, links, _pad, law),
             layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns,
-                u_demanded, safeguarded, _pad),
+                u_demanded, safeguarded, bridged, hops),
+            layout!(BridgeHops; world_to_bridge, bridges_round_trip, bridge_to_agent, agent_to_bridge,
+                t_bridge_publish_ns),
             layout!(LeaderRequest; step, sender, command, t, t_publish_ns),
             layout!(LeaderMsg; step, sender, pid, state, t_publish_ns),
             layout!(RefusalMsg; id, pid, reason, _pad, t_publish_ns),
@@ -375,7 +430,8 @@ mod tests {
             "WireBody(40/8): p@0 theta@16 v@24 omega@32",
             "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 lookahead_links@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
             "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 _pad@108 law@112",
-            "TorqueMsg(80/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 _pad@76",
+            "TorqueMsg(120/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 bridged@76 hops@80",
+            "BridgeHops(40/8): world_to_bridge@0 bridges_round_trip@8 bridge_to_agent@16 agent_to_bridge@24 t_bridge_publish_ns@32",
             "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",
             "LeaderMsg(64/8): step@0 sender@8 pid@12 state@16 t_publish_ns@56",
             "RefusalMsg(24/8): id@0 pid@4 reason@8 _pad@12 t_publish_ns@16",

@@ -70,6 +70,43 @@ pub fn wait_events(
     wait_until(listener, monotonic_ns().saturating_add(ns), f, what).map(|_| ())
 }
 
+/// Waits at most `ns` nanoseconds until one of `fds` is readable (a
+/// listener's descriptor, an eventfd, …) and says which are. For a process
+/// that waits on several sources at once (the Zenoh bridge); it must take
+/// each listener's pending events with `try_wait` before it waits, as
+/// [`wait_until`] does. A signal (EINTR) is an early return with none.
+pub fn wait_readable(fds: &[i32], ns: u64) -> std::io::Result<Vec<bool>> {
+    let mut p: Vec<libc::pollfd> = fds
+        .iter()
+        .map(|&fd| libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        })
+        .collect();
+    let ts = libc::timespec {
+        tv_sec: (ns / 1_000_000_000).min(i32::MAX as u64) as libc::time_t,
+        tv_nsec: (ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: pollfds and a timespec we own; no signal mask change.
+    let r = unsafe {
+        libc::ppoll(
+            p.as_mut_ptr(),
+            p.len() as libc::nfds_t,
+            &ts,
+            std::ptr::null(),
+        )
+    };
+    if r < 0 {
+        let e = std::io::Error::last_os_error();
+        if e.kind() == std::io::ErrorKind::Interrupted {
+            return Ok(vec![false; fds.len()]);
+        }
+        return Err(e);
+    }
+    Ok(p.iter().map(|q| q.revents != 0).collect())
+}
+
 /// `ppoll` on one descriptor for reading, at most `ns` nanoseconds; true
 /// when it is readable.
 fn poll_readable(fd: i32, ns: u64) -> std::io::Result<bool> {

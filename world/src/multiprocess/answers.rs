@@ -43,6 +43,8 @@ impl MultiProcess {
             rejected,
             pid,
             stamps,
+            hops,
+            gone,
         } = got;
         if !rejected.is_empty() {
             self.counters.rejected_torques += rejected.len() as u64;
@@ -55,12 +57,41 @@ impl MultiProcess {
             self.note_pid(a, p);
             self.roster.agents[a].heard = true;
         }
+        let applied = matches!(fresh, Some(Some(_)));
+        let took = self.apply_answer(w, a, fresh, late_after(deadline, t_recv), torques);
+        if took && applied {
+            if let Some([world_publish, agent_receive, agent_publish]) = stamps {
+                let ts = Timestamps {
+                    world_publish,
+                    agent_receive,
+                    agent_publish,
+                    world_receive: t_recv,
+                };
+                self.latency.exchange(a, ts, hops);
+            }
+        }
+        if let Some(why) = gone {
+            if self.roster.agents[a].alive {
+                self.lose_agent(w, a, why);
+            }
+        }
+        Ok(took)
+    }
+
+    /// Applies agent `a`'s answer of the step (`None` inside: a bad one,
+    /// the torque held) unless it has answered already, came `late` or its
+    /// robot is out. True when this made the agent's answer of the step.
+    fn apply_answer(
+        &mut self,
+        w: &mut World,
+        a: usize,
+        fresh: Option<Option<collect::Answer>>,
+        late: bool,
+        torques: &mut [Torque],
+    ) -> bool {
         let ag = &mut self.roster.agents[a];
-        // realtime: an answer taken in after the deadline (the world
-        // itself woke late) is not applied late; it counts as missed
-        let late = deadline.is_some_and(|d| t_recv > d);
         let Some(answer) = fresh.filter(|_| !ag.answered && !late && w.active[ag.robot]) else {
-            return Ok(false);
+            return false;
         };
         // a rejected answer leaves the previous torque in place, within
         // the safeguard's limits
@@ -72,22 +103,13 @@ impl MultiProcess {
                 safeguarded,
                 fresh: true,
             };
-            if let Some([world_publish, agent_receive, agent_publish]) = stamps {
-                let ts = Timestamps {
-                    world_publish,
-                    agent_receive,
-                    agent_publish,
-                    world_receive: t_recv,
-                };
-                self.latency.exchange(a, ts);
-            }
         } else {
             torques[ag.robot] = w.held_torque(ag.robot, torques[ag.robot]);
         }
         ag.answered = true;
         ag.consecutive_misses = 0;
         ag.silent_steps = 0;
-        Ok(true)
+        true
     }
 
     /// The end of the exchange of a step whose neighbourhoods went out at
@@ -199,4 +221,10 @@ impl MultiProcess {
             }
         }
     }
+}
+
+/// Realtime: an answer taken in after the deadline (the world itself woke
+/// late) is not applied late; it counts as missed.
+fn late_after(deadline: Option<u64>, t_recv: u64) -> bool {
+    deadline.is_some_and(|d| t_recv > d)
 }

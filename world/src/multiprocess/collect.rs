@@ -3,7 +3,7 @@
 //! applied to.
 
 use flock::model::Torque;
-use flock_transport::msg::{TorqueMsg, HELLO_STEP};
+use flock_transport::msg::{gone, BridgeHops, TorqueMsg, GONE_STEP, HELLO_STEP};
 
 /// A torque to apply: the torque, the law's demand before the clamp, and
 /// whether the agent's safeguard changed it.
@@ -14,6 +14,9 @@ pub(super) type Answer = (Torque, [f64; 2], bool);
 pub(super) enum Verdict {
     /// A hello (the agent is there): nothing to apply.
     Hello,
+    /// The relay of a controller on another host says it is gone
+    /// ([`GONE_STEP`]): why, in words.
+    Gone(&'static str),
     /// This step's torque, to apply.
     Fresh(Answer),
     /// Refused and logged (`torque_rejected`). `answers` says whether it
@@ -33,6 +36,8 @@ pub(super) enum Verdict {
 pub(super) fn judge(m: &TorqueMsg, k: u64, lockstep: bool) -> Verdict {
     if m.step == HELLO_STEP {
         Verdict::Hello
+    } else if m.step == GONE_STEP {
+        Verdict::Gone(gone::describe(m.bridged))
     } else if m.step != k {
         Verdict::Rejected {
             why: format!("torque for step {}, not {k}", m.step),
@@ -54,22 +59,34 @@ pub(super) fn judge(m: &TorqueMsg, k: u64, lockstep: bool) -> Verdict {
 pub(super) struct Drained {
     pub answer: Option<Option<Answer>>,
     pub rejected: Vec<String>,
-    /// The last message's pid (any message says the process is there).
+    /// The last message's pid (any message but a gone one says the
+    /// process is there).
     pub pid: Option<u32>,
+    /// The last message said the controller is gone (why).
+    pub gone: Option<&'static str>,
     /// The last applied message's timestamps: world publish, agent
     /// receive, agent publish \[ns\].
     pub stamps: Option<[u64; 3]>,
+    /// The bridges' hops of that message, when it came from another host.
+    pub hops: Option<BridgeHops>,
 }
 
 impl Drained {
     /// Folds one message in, as the world does while draining the port.
     pub fn take(&mut self, m: &TorqueMsg, k: u64, lockstep: bool) {
+        let verdict = judge(m, k, lockstep);
+        if let Verdict::Gone(why) = verdict {
+            self.gone = Some(why);
+            return;
+        }
         self.pid = Some(m.pid);
-        match judge(m, k, lockstep) {
-            Verdict::Hello => {}
+        self.gone = None;
+        match verdict {
+            Verdict::Hello | Verdict::Gone(_) => {}
             Verdict::Fresh(a) => {
                 self.answer = Some(Some(a));
                 self.stamps = Some([m.t_world_publish_ns, m.t_receive_ns, m.t_publish_ns]);
+                self.hops = (m.bridged != 0).then_some(m.hops);
             }
             Verdict::Bad { why } => {
                 self.rejected.push(why);
@@ -125,6 +142,27 @@ mod tests {
         assert_eq!(d.answer, Some(None), "the bad answer replaces the good one");
         assert_eq!(d.rejected.len(), 1);
         assert!(d.rejected[0].starts_with("non-finite torque"));
+    }
+
+    #[test]
+    fn a_gone_message_ends_the_controller_unless_it_says_hello_again() {
+        let mut d = Drained::default();
+        d.take(&msg(5, [1.0, 2.0]), 5, true);
+        let mut g = msg(GONE_STEP, [0.0, 0.0]);
+        g.pid = 99;
+        g.bridged = gone::LINK;
+        d.take(&g, 5, true);
+        assert_eq!(
+            d.answer,
+            Some(Some(([1.0, 2.0], [0.0, 0.0], false))),
+            "sent before it went"
+        );
+        assert_eq!(d.gone, Some(gone::describe(gone::LINK)));
+        assert_eq!(d.pid, Some(7), "a gone message is no sign of life");
+        // a restarted controller's hello after it
+        d.take(&msg(HELLO_STEP, [0.0, 0.0]), 5, true);
+        assert_eq!(d.gone, None);
+        assert_ne!(gone::describe(gone::AGENT), gone::describe(gone::LINK));
     }
 
     #[test]

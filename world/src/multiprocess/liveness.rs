@@ -16,6 +16,7 @@ use super::{LostPolicy, MultiProcess};
 use crate::engine::World;
 use anyhow::Result;
 use flock::model::{brake_torque, Torque};
+use flock_transport::msg::GONE_STEP;
 
 impl MultiProcess {
     pub(super) fn lose_agent(&mut self, w: &World, a: usize, why: &str) {
@@ -75,8 +76,12 @@ impl MultiProcess {
             if self.roster.agents[a].alive {
                 continue;
             }
+            // the last sign of life (a gone message from a bridge is none,
+            // and one after a hello cancels it)
             let mut pid = None;
-            self.ports.drain_torques(a, &mut |m| pid = Some(m.pid))?;
+            self.ports.drain_torques(a, &mut |m| {
+                pid = (m.step != GONE_STEP).then_some(m.pid);
+            })?;
             if !w.active[self.roster.agents[a].robot] {
                 // a restarted agent of a removed robot: nothing to control;
                 // say so once per process instead of ignoring it silently

@@ -8,6 +8,7 @@ use crate::msg::{
 };
 use crate::{iox, IpcError};
 use flock::body::Body;
+use iceoryx2::prelude::FileDescriptorBased;
 use std::time::Duration;
 
 impl AgentPorts {
@@ -36,6 +37,15 @@ impl AgentPorts {
             |_| {},
             "waiting for a neighbourhood",
         )
+    }
+
+    /// The wake-up listener's descriptor, for a process that waits on it
+    /// and on other sources at once ([`crate::wait::wait_readable`]; take
+    /// the pending wake-ups with `wait_wake(Duration::ZERO)` first).
+    pub fn wake_fd(&self) -> i32 {
+        // SAFETY: only handed out to be polled; the listener keeps it open
+        // as long as these ports live.
+        unsafe { self.wake_listener.file_descriptor().native_handle() }
     }
 
     /// The newest neighbourhood waiting (older ones are dropped: only the

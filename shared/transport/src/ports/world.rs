@@ -237,6 +237,15 @@ impl WorldPorts {
             .map(|_| ())
     }
 
+    /// The ready listener's descriptor, for a process that waits on it and
+    /// on other sources at once ([`crate::wait::wait_readable`]; take the
+    /// pending events with [`WorldPorts::poll_ready`] first).
+    pub fn ready_fd(&self) -> i32 {
+        // SAFETY: only handed out to be polled; the listener keeps it open
+        // as long as these ports live.
+        unsafe { self.ready_listener.file_descriptor().native_handle() }
+    }
+
     /// Takes whatever is pending without waiting.
     pub fn poll_ready(&self, mut f: impl FnMut(usize)) -> Result<(), IpcError> {
         self.ready_listener

@@ -1,6 +1,8 @@
-//! Harness for the end-to-end tests: builds the three binaries, starts
+//! Harness for the end-to-end tests: builds the binaries, starts
 //! processes with unique run names, bounds every wait, kills what it started
 //! (by pid) and checks that no iceoryx2 resource of the run is left.
+
+pub mod hosts;
 
 use flock_transport::RunName;
 use std::io::Read;
@@ -14,6 +16,7 @@ pub struct Bins {
     pub world: PathBuf,
     pub agent: PathBuf,
     pub leader: PathBuf,
+    pub bridge: PathBuf,
 }
 
 /// The world, agent and leader binaries of this build profile, built once
@@ -40,6 +43,8 @@ pub fn bins() -> &'static Bins {
             "flock-agent",
             "-p",
             "flock-leader",
+            "-p",
+            "flock-bridge",
             "--bins",
             // `agent --misbehave`: the same features as this test build
             // (the tests crate depends on the agent with them), so the
@@ -59,6 +64,7 @@ pub fn bins() -> &'static Bins {
             world: profile_dir.join("world"),
             agent: profile_dir.join("agent"),
             leader: profile_dir.join("leader"),
+            bridge: profile_dir.join("bridge"),
         }
     })
 }
@@ -649,4 +655,108 @@ pub fn dead_after_hello(mode: &str) {
     // what the dead agent left in shared memory the world removed at the
     // end of the run (nothing is cleaned here first)
     assert_left_nothing(&run);
+}
+
+/// Asserts that the lockstep multi-process run in `mp` of `scen` is the
+/// in-process run (made in `dir`/ip) to the byte, up to its first deadline
+/// miss (a starved agent passed over at the answer timeout, logged), and
+/// the in-process law with exactly those misses held after it (a replay in
+/// `dir`/replay). Returns the run's summary.
+pub fn assert_matches_in_process(
+    name: &str,
+    scen: &Path,
+    mp: &Path,
+    dir: &Path,
+) -> serde_json::Value {
+    let ip = dir.join("ip");
+    std::fs::create_dir_all(&ip).unwrap();
+    in_process(scen, &ip);
+    let s = summary(mp);
+    assert_eq!(s["completed"], true);
+    assert_eq!(s["processes"]["timing"], "lockstep");
+    // lockstep waits for every answer, up to the 1 s answer timeout: an
+    // agent starved past it (a busy machine) is passed over and its robot
+    // keeps its torque. The run says so (a deadline miss, logged): up to
+    // that step the run is still the in-process one, to the byte.
+    let misses = s["processes"]["deadline_misses"].as_u64().unwrap();
+    let first_miss = {
+        let mut rd = csv::Reader::from_path(mp.join("events.csv")).unwrap();
+        rd.records()
+            .map(|r| r.unwrap())
+            .filter(|r| &r[2] == "deadline_miss")
+            .map(|r| r[0].parse::<usize>().unwrap())
+            .min()
+    };
+    assert_eq!(
+        misses == 0,
+        first_miss.is_none(),
+        "misses {misses}, logged from {first_miss:?}"
+    );
+    // (a leader passed over is the profile's: leader_misses, no event; its
+    // row differs from that step on, or not at all)
+    let leader_misses = s["processes"]["leader_misses"].as_u64().unwrap();
+    let first_leader_diff = if mp.join("leader.csv").exists() {
+        let rows = |d: &std::path::Path| -> Vec<String> {
+            std::fs::read_to_string(d.join("leader.csv"))
+                .unwrap()
+                .lines()
+                .skip(1)
+                .map(String::from)
+                .collect()
+        };
+        let (a, b) = (rows(mp), rows(&ip));
+        assert_eq!(a.len(), b.len());
+        a.iter().zip(&b).position(|(x, y)| x != y)
+    } else {
+        None
+    };
+    if leader_misses == 0 {
+        assert_eq!(
+            first_leader_diff, None,
+            "{name}: no leader miss, yet its path differs"
+        );
+    }
+    let first_miss = [first_miss, first_leader_diff].into_iter().flatten().min();
+    let robots = s["robots"].as_u64().unwrap() as usize;
+    let rows_upto = |d: &std::path::Path, f: &str, per_step: usize| -> Vec<String> {
+        let text = std::fs::read_to_string(d.join(f)).unwrap();
+        let rows: Vec<String> = text.lines().map(String::from).collect();
+        // the header, and the steps before the first miss
+        let n = first_miss.map_or(rows.len(), |k| (1 + k * per_step).min(rows.len()));
+        rows[..n].to_vec()
+    };
+    let mut files = vec![("trajectory.csv", robots), ("metrics.csv", 1)];
+    if scen.to_string_lossy().contains("ch5") {
+        assert!(!mp.join("leader.csv").exists());
+    } else {
+        files.push(("leader.csv", 1));
+    }
+    for (f, per_step) in files {
+        let (a, b) = (rows_upto(mp, f, per_step), rows_upto(&ip, f, per_step));
+        assert_eq!(a.len(), b.len(), "{name}: {f}");
+        assert!(
+            a == b,
+            "{name}: {f} differs between lockstep and in-process (before step {first_miss:?})"
+        );
+    }
+    // and after it too, the run is the law with exactly those misses held
+    let rp = dir.join("replay");
+    replay(scen, mp, &rp);
+    for f in ["trajectory.csv", "metrics.csv"] {
+        assert!(
+            std::fs::read(mp.join(f)).unwrap() == std::fs::read(rp.join(f)).unwrap(),
+            "{name}: {f} is not the in-process law with the run's {misses} misses held"
+        );
+    }
+    if first_miss.is_none() {
+        // and nothing else: the whole files are equal
+        for f in ["trajectory.csv", "metrics.csv"] {
+            assert!(std::fs::read(mp.join(f)).unwrap() == std::fs::read(ip.join(f)).unwrap());
+        }
+    } else {
+        eprintln!(
+            "{name}: {misses} deadline misses, {leader_misses} leader misses, the first at step {first_miss:?}: compared up to it"
+        );
+    }
+    s
 }

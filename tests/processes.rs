@@ -17,8 +17,7 @@ fn lockstep_with_matches_in_process(name: &str, world_args: &[&str]) {
 fn lockstep_of_matches_in_process(name: &str, scen: &std::path::Path, world_args: &[&str]) {
     let run = unique_run(name);
     let dir = TempDir::new(name);
-    let (mp, ip) = (dir.path().join("mp"), dir.path().join("ip"));
-    std::fs::create_dir_all(&ip).unwrap();
+    let mp = dir.path().join("mp");
     let scen = scen.to_path_buf();
     let mut procs = Procs::default();
     start_flock_with(&mut procs, &scen, "lockstep", &run, &mp, world_args);
@@ -31,94 +30,7 @@ fn lockstep_of_matches_in_process(name: &str, scen: &std::path::Path, world_args
         stuck.is_empty(),
         "still running after the world ended: {stuck:?}"
     );
-    in_process(&scen, &ip);
-    let s = summary(&mp);
-    assert_eq!(s["completed"], true);
-    assert_eq!(s["processes"]["timing"], "lockstep");
-    // lockstep waits for every answer, up to the 1 s answer timeout: an
-    // agent starved past it (a busy machine) is passed over and its robot
-    // keeps its torque. The run says so (a deadline miss, logged): up to
-    // that step the run is still the in-process one, to the byte.
-    let misses = s["processes"]["deadline_misses"].as_u64().unwrap();
-    let first_miss = {
-        let mut rd = csv::Reader::from_path(mp.join("events.csv")).unwrap();
-        rd.records()
-            .map(|r| r.unwrap())
-            .filter(|r| &r[2] == "deadline_miss")
-            .map(|r| r[0].parse::<usize>().unwrap())
-            .min()
-    };
-    assert_eq!(
-        misses == 0,
-        first_miss.is_none(),
-        "misses {misses}, logged from {first_miss:?}"
-    );
-    // (a leader passed over is the profile's: leader_misses, no event; its
-    // row differs from that step on, or not at all)
-    let leader_misses = s["processes"]["leader_misses"].as_u64().unwrap();
-    let first_leader_diff = if mp.join("leader.csv").exists() {
-        let rows = |d: &std::path::Path| -> Vec<String> {
-            std::fs::read_to_string(d.join("leader.csv"))
-                .unwrap()
-                .lines()
-                .skip(1)
-                .map(String::from)
-                .collect()
-        };
-        let (a, b) = (rows(&mp), rows(&ip));
-        assert_eq!(a.len(), b.len());
-        a.iter().zip(&b).position(|(x, y)| x != y)
-    } else {
-        None
-    };
-    if leader_misses == 0 {
-        assert_eq!(
-            first_leader_diff, None,
-            "{name}: no leader miss, yet its path differs"
-        );
-    }
-    let first_miss = [first_miss, first_leader_diff].into_iter().flatten().min();
-    let robots = s["robots"].as_u64().unwrap() as usize;
-    let rows_upto = |d: &std::path::Path, f: &str, per_step: usize| -> Vec<String> {
-        let text = std::fs::read_to_string(d.join(f)).unwrap();
-        let rows: Vec<String> = text.lines().map(String::from).collect();
-        // the header, and the steps before the first miss
-        let n = first_miss.map_or(rows.len(), |k| (1 + k * per_step).min(rows.len()));
-        rows[..n].to_vec()
-    };
-    let mut files = vec![("trajectory.csv", robots), ("metrics.csv", 1)];
-    if scen.to_string_lossy().contains("ch5") {
-        assert!(!mp.join("leader.csv").exists());
-    } else {
-        files.push(("leader.csv", 1));
-    }
-    for (f, per_step) in files {
-        let (a, b) = (rows_upto(&mp, f, per_step), rows_upto(&ip, f, per_step));
-        assert_eq!(a.len(), b.len(), "{name}: {f}");
-        assert!(
-            a == b,
-            "{name}: {f} differs between lockstep and in-process (before step {first_miss:?})"
-        );
-    }
-    // and after it too, the run is the law with exactly those misses held
-    let rp = dir.path().join("replay");
-    replay(&scen, &mp, &rp);
-    for f in ["trajectory.csv", "metrics.csv"] {
-        assert!(
-            std::fs::read(mp.join(f)).unwrap() == std::fs::read(rp.join(f)).unwrap(),
-            "{name}: {f} is not the in-process law with the run's {misses} misses held"
-        );
-    }
-    if first_miss.is_none() {
-        // and nothing else: the whole files are equal
-        for f in ["trajectory.csv", "metrics.csv"] {
-            assert!(std::fs::read(mp.join(f)).unwrap() == std::fs::read(ip.join(f)).unwrap());
-        }
-    } else {
-        eprintln!(
-            "{name}: {misses} deadline misses, {leader_misses} leader misses, the first at step {first_miss:?}: compared up to it"
-        );
-    }
+    let s = assert_matches_in_process(name, &scen, &mp, dir.path());
     let window = match world_args {
         ["--window", w] => w,
         _ => "all",

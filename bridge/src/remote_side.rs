@@ -6,9 +6,9 @@
 //! neighbourhoods come from it.
 //!
 //! Liveness of the agents here is this host's business (their pids); what
-//! crosses to the world is the token (gone with the agent, with this
-//! process, or with the link) and an explicit "gone" frame when an agent's
-//! pid is seen dead.
+//! crosses to the world is the token (gone with this process or with the
+//! link) and an explicit "gone" frame when an agent's pid is seen dead (its
+//! token is then renewed by the next agent's hello).
 
 use crate::frame::{self, Outbound, Upstream};
 use crate::inbox::Inbox;
@@ -41,6 +41,8 @@ struct Robot {
     /// The pid of its agent here (from its hello), while alive.
     pid: Option<u32>,
     token: Option<zenoh::liveliness::LivelinessToken>,
+    /// The token is a dead agent's (it was said gone in a frame).
+    stale: bool,
     /// The neighbourhood it was last given: its step, the world side's
     /// stamps, when this bridge took it and when it published it.
     last: Option<(u64, Outbound, u64, u64)>,
@@ -291,6 +293,14 @@ impl RemoteSide {
         let id = self.info.robots[a];
         let r = &mut self.robots[a];
         r.pid = Some(pid);
+        if r.stale {
+            // the previous agent's token: gone now, so that the new one is
+            // announced anew
+            if let Some(t) = r.token.take() {
+                let _ = t.undeclare().wait();
+            }
+            r.stale = false;
+        }
         if r.token.is_none() {
             let t = self
                 .session
@@ -323,9 +333,9 @@ impl RemoteSide {
             let _ = publisher.put(buf.as_slice()).wait();
             r.pid = None;
             r.last = None;
-            if let Some(t) = r.token.take() {
-                let _ = t.undeclare().wait();
-            }
+            // the token stays until a new agent says hello: gone as it
+            // goes, it could overtake the frame and say "link lost"
+            r.stale = true;
             (self.log)(&format!("robot {id}: agent pid {pid} gone"));
         }
     }

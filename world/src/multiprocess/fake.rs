@@ -9,8 +9,8 @@ use flock::body::Body;
 use flock::leader::LeaderProfile;
 use flock::model::Torque;
 use flock_transport::msg::{
-    command, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, HELLO_STEP,
-    LEADER_ID,
+    command, LeaderMsg, LeaderRequest, NeighbourhoodHeader, RefusalMsg, TorqueMsg, GONE_STEP,
+    HELLO_STEP, LEADER_ID,
 };
 use flock_transport::IpcError;
 use std::cell::RefCell;
@@ -110,6 +110,19 @@ impl Fake {
     /// The pids the world put in the batch scheduling class, in order.
     pub fn batch_scheduled(&self) -> Vec<u32> {
         self.0.borrow().batch.clone()
+    }
+
+    /// Agent `a` is on another host, and the bridge here says its
+    /// controller is gone (`reason`): silent from now on, while the pid it
+    /// reported (the bridge's) stays alive.
+    pub fn bridge_says_gone(&self, a: usize, reason: u32) {
+        let mut s = self.0.borrow_mut();
+        s.replies[a] = Reply::Silent;
+        let mut m = msg(a, GONE_STEP, [0.0, 0.0]);
+        m.bridged = reason;
+        s.inbox[a].push_back(m);
+        let id = s.ids[a] as usize;
+        s.ready.push_back(id);
     }
 
     /// Agent `a`'s process dies: silent, and its pid no longer alive.

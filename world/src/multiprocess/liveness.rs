@@ -79,9 +79,20 @@ impl MultiProcess {
             // the last sign of life (a gone message from a bridge is none,
             // and one after a hello cancels it)
             let mut pid = None;
+            let mut gone = None;
             self.ports.drain_torques(a, &mut |m| {
-                pid = (m.step != GONE_STEP).then_some(m.pid);
+                if m.step == GONE_STEP {
+                    (pid, gone) = (None, Some(flock_transport::msg::gone::describe(m.bridged)));
+                } else {
+                    (pid, gone) = (Some(m.pid), None);
+                }
             })?;
+            if let Some(why) = gone.filter(|_| w.active[self.roster.agents[a].robot]) {
+                // silent first (unresponsive: a link cut shows as silence
+                // before its lease runs out), now known to be gone
+                self.lose_agent(w, a, why);
+                continue;
+            }
             if !w.active[self.roster.agents[a].robot] {
                 // a restarted agent of a removed robot: nothing to control;
                 // say so once per process instead of ignoring it silently

@@ -159,6 +159,58 @@ fn a_silent_agent_misses_keeps_a_held_torque_turns_unresponsive_and_rejoins() {
 }
 
 #[test]
+fn a_bridge_saying_gone_loses_the_robot_at_once_and_a_hello_brings_it_back() {
+    use flock_transport::msg::gone;
+    let mut r = Run::new();
+    let id = r.w.scenario.ids[1];
+    r.step();
+    r.fake.bridge_says_gone(1, gone::AGENT);
+    let ev = r.step();
+    let mine: Vec<&Event> = ev.iter().filter(|e| e.robot == Some(id)).collect();
+    assert_eq!(
+        kinds(&ev, id),
+        ["agent_lost"],
+        "lost at once, not waited for: {ev:?}"
+    );
+    assert!(
+        mine[0].detail.contains(gone::describe(gone::AGENT)),
+        "{mine:?}"
+    );
+    assert_eq!(r.mp.process_report().deadline_misses, 0);
+    // lost, though the pid it reported is alive: braked from now on
+    let mut brake = None;
+    let ev = r.step_with(&mut |w, _| {
+        brake = Some(brake_torque(&w.robots[1], BRAKE_TIME, &w.scenario.params))
+    });
+    assert!(kinds(&ev, id).is_empty(), "{ev:?}");
+    assert_eq!(Some(r.torques[1]), brake);
+    // the controller back behind its bridge: a hello, then its torques
+    r.fake.set(1, Reply::Answer);
+    let ev = r.step();
+    assert_eq!(kinds(&ev, id), ["agent_rejoined"]);
+    assert_eq!(r.torques[1], Fake::tau(1, 3));
+}
+
+#[test]
+fn a_silent_remote_agent_the_bridge_then_says_is_gone_is_lost() {
+    use flock_transport::msg::gone;
+    let mut r = Run::new();
+    let id = r.w.scenario.ids[2];
+    r.step();
+    // the link cut: silence first (unresponsive after K steps) …
+    r.fake.set(2, Reply::Silent);
+    for _ in 0..K {
+        r.step();
+    }
+    // … then the bridge's lease runs out, and it says so
+    r.fake.bridge_says_gone(2, gone::LINK);
+    let ev = r.step();
+    assert_eq!(kinds(&ev, id), ["agent_lost"], "{ev:?}");
+    let e = ev.iter().find(|e| e.robot == Some(id)).unwrap();
+    assert!(e.detail.contains("unreachable"), "{e:?}");
+}
+
+#[test]
 fn a_late_answer_for_an_old_step_is_rejected_and_counted() {
     let mut r = Run::new();
     let id = r.w.scenario.ids[2];

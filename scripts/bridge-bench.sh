@@ -25,6 +25,8 @@
 #   --search LIST        N of the largest-flock search [default: 10,20,40,60,80,100,150,200]
 #   --search-seconds S   realtime seconds per search run [default: 5]
 #   --miss-limit PCT     most steps with a miss that still holds, % [default: 1]
+#   --window W           the world's dispatch window in every run (`world run
+#                        --window`: all, or a count) [default: the world's own]
 #   --only WHAT          lockstep, realtime or largest (repeatable; default: all three)
 #   --out FILE           the raw figures, one CSV row per run [default: /tmp/bridge-bench-<time>.csv]
 #   --keep               keep the work folder (every run's output) and say where
@@ -40,11 +42,11 @@ BIN="$ROOT/target/release"
 EMU="$ROOT/scripts/emulate-host.sh"
 ME="bridge-bench.sh"
 
-usage() { sed -n '2,35p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
+usage() { sed -n '2,37p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-2}"; }
 die() { echo "$ME: $1" >&2; exit "${2:-2}"; }
 
 NS="10,100" STEPS=500 SECS=5 REPS=3 SEARCH="10,20,40,60,80,100,150,200" SEARCH_SECS=5
-MISS_LIMIT=1 OUT="" KEEP=0 ONLY=""
+MISS_LIMIT=1 OUT="" KEEP=0 ONLY="" WINDOW=""
 while [ $# -gt 0 ]; do
     case "$1" in
         -h|--help) usage 0 ;;
@@ -57,6 +59,7 @@ while [ $# -gt 0 ]; do
         --miss-limit) MISS_LIMIT="${2:-}"; shift ;;
         --only) case "${2:-}" in lockstep|realtime|largest) ONLY="$ONLY ${2}" ;;
                     *) die "--only: say lockstep, realtime or largest" ;; esac; shift ;;
+        --window) WINDOW="${2:-}"; shift ;;
         --out) OUT="${2:-}"; shift ;;
         --keep) KEEP=1 ;;
         *) echo "$ME: unknown option '$1'" >&2; usage ;;
@@ -77,6 +80,9 @@ is_pos "$SECS" || die "--seconds: a number of seconds > 0"
 is_pos "$SEARCH_SECS" || die "--search-seconds: a number of seconds > 0"
 awk -v s="$MISS_LIMIT" 'BEGIN { exit !(s + 0 == s && s >= 0 && s <= 100) }' \
     || die "--miss-limit: a percentage, 0 to 100"
+[ -z "$WINDOW" ] || [ "$WINDOW" = all ] || is_int "$WINDOW" || die "--window: all, or a count > 0"
+WINDOW_ARGS=()
+[ -z "$WINDOW" ] || WINDOW_ARGS=(--window "$WINDOW")
 
 # --- can this machine run it at all? -----------------------------------
 if ! why="$("$EMU" check 2>&1)"; then
@@ -152,14 +158,14 @@ run_flock() {
     case "$place" in two) first_remote=1 ;; split) first_remote=$((n / 2 + 1)) ;; esac
     local mine=()
     "$BIN/world" run "$scen" --mode "$mode" --run "$run" --quiet --force --startup-timeout 120 \
-        --out "$dir/out" >"$dir/world.log" 2>&1 &
+        "${WINDOW_ARGS[@]}" --out "$dir/out" >"$dir/world.log" 2>&1 &
     local world=$!
     mine+=("$world")
     if [ "$first_remote" -le "$n" ]; then
         PORT=$((PORT + 1))
-        "$BIN/bridge" world --run "$run" --quiet --listen "tcp/$HERE:$PORT" >"$dir/bridge-world.log" 2>&1 &
+        "$BIN/bridge" world --run "$run" --listen "tcp/$HERE:$PORT" >"$dir/bridge-world.log" 2>&1 &
         mine+=($!)
-        "$EMU" exec "$HOST" "$BIN/bridge" remote --run "$run" --quiet --connect "tcp/$HERE:$PORT" \
+        "$EMU" exec "$HOST" "$BIN/bridge" remote --run "$run" --connect "tcp/$HERE:$PORT" \
             >"$dir/bridge-remote.log" 2>&1 &
         mine+=($!)
     fi
@@ -241,6 +247,7 @@ loadavg() { cut -d' ' -f1-3 /proc/loadavg; }
 echo "machine: $(nproc) cores, $(uname -r); emulated host $HOST at $THERE (this host $HERE)"
 echo "load average before: $(loadavg)"
 echo "raw figures: $OUT"
+echo "dispatch window: ${WINDOW:-as world run chooses (4 in realtime runs of up to 100 agents, all otherwise)}"
 
 if want lockstep; then
     for n in ${NS//,/ }; do

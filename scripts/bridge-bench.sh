@@ -143,6 +143,9 @@ SEGS="world_to_bridge bridges_round_trip bridge_to_agent agent_to_bridge bridge_
     printf '\n'
 } >"$OUT" || die "cannot write --out $OUT" 1
 
+# track PID: a process of the current run (run_flock's `mine`), stopped on exit
+track() { mine+=("$1"); PIDS+=("$1"); }
+
 # run_flock BENCH MODE N PLACEMENT REP SIM_SECONDS: one flock, its agents
 # here (one), on the second host (two) or the higher half there (split);
 # appends its CSV row and sets ROW to it.
@@ -160,14 +163,22 @@ run_flock() {
     "$BIN/world" run "$scen" --mode "$mode" --run "$run" --quiet --force --startup-timeout 120 \
         "${WINDOW_ARGS[@]}" --out "$dir/out" >"$dir/world.log" 2>&1 &
     local world=$!
-    mine+=("$world")
+    track "$world"
     if [ "$first_remote" -le "$n" ]; then
+        # the bridges once the world is registered and has had 2 s to make
+        # its services: `bridge world` gives a robot up for good when the
+        # world's services for it are not there within 2 s of its hello
+        # (world_side.rs, appeared), which happens under load at N = 100
+        local t=0
+        while ! "$BIN/world" runs --run "$run" >/dev/null 2>&1 && kill -0 "$world" 2>/dev/null \
+            && [ "$t" -lt 600 ]; do sleep 0.1; t=$((t + 1)); done
+        sleep 2
         PORT=$((PORT + 1))
         "$BIN/bridge" world --run "$run" --listen "tcp/$HERE:$PORT" >"$dir/bridge-world.log" 2>&1 &
-        mine+=($!)
+        track $!
         "$EMU" exec "$HOST" "$BIN/bridge" remote --run "$run" --connect "tcp/$HERE:$PORT" \
             >"$dir/bridge-remote.log" 2>&1 &
-        mine+=($!)
+        track $!
     fi
     local i
     for i in $(seq 1 "$n"); do
@@ -177,9 +188,8 @@ run_flock() {
             "$EMU" exec "$HOST" "$BIN/agent" --run "$run" --id "$i" --wait-world 120 \
                 >>"$dir/agents.log" 2>&1 &
         fi
-        mine+=($!)
+        track $!
     done
-    PIDS+=("${mine[@]}")
     # the world: at most its startup, its steps at 1 step/s… bounded anyway
     local limit=$((600 + ${secs%.*} * 2)) t=0
     while kill -0 "$world" 2>/dev/null && [ "$t" -lt $((limit * 10)) ]; do sleep 0.1; t=$((t + 1)); done

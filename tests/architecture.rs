@@ -25,6 +25,7 @@ const PRODUCT_TREES: &[&str] = &[
     "leader/src",
     "shared/math/src",
     "shared/transport/src",
+    "bridge/src",
 ];
 
 /// Paths (relative to the workspace) excluded from the size rules because
@@ -442,6 +443,18 @@ fn no_import_cycle_among_the_worlds_modules() {
     );
     if let Some(c) = find_cycle(&g) {
         panic!("import cycle among world's modules: {}", c.join(" -> "));
+    }
+}
+
+#[test]
+fn no_import_cycle_among_the_bridges_modules() {
+    let g = module_graph(&root().join("bridge/src"));
+    assert!(g.len() > 5, "the scan found the bridge's modules: {g:?}");
+    if let Some(c) = find_cycle(&g) {
+        panic!(
+            "import cycle among the bridge's modules: {}",
+            c.join(" -> ")
+        );
     }
 }
 

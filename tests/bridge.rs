@@ -33,17 +33,7 @@ fn start_split(
         "world",
         world_cmd(&s.scen, mode, &s.run, &s.out).args(world_args),
     );
-    procs.spawn(
-        "bridge-world",
-        Command::new(&bins().bridge).args([
-            "world",
-            "--run",
-            &s.run,
-            "--quiet",
-            "--listen",
-            &format!("tcp/{}:{PORT}", host.here),
-        ]),
-    );
+    start_world_bridge(procs, host, &s.run, "bridge-world");
     if sc.leader.is_some() {
         procs.spawn("leader", &mut leader_cmd(&s.run, &s.scen));
     }
@@ -54,6 +44,20 @@ fn start_split(
     for &id in remote {
         start_remote_agent(procs, host, &s.run, id, &format!("remote-{id}"));
     }
+}
+
+fn start_world_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str) {
+    procs.spawn(
+        label,
+        Command::new(&bins().bridge).args([
+            "world",
+            "--run",
+            run,
+            "--quiet",
+            "--listen",
+            &format!("tcp/{}:{PORT}", host.here),
+        ]),
+    );
 }
 
 fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str) {
@@ -295,6 +299,22 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
         "the link mended, the remote robots did not rejoin: {:?}",
         comings_and_goings(&s.out)
     );
+    // the world's own bridge killed: the world sees its pid gone, and a
+    // restarted one takes the remote robots back (their agents never knew)
+    let mark = events_so_far(&s.out).len();
+    procs.kill("bridge-world", libc::SIGKILL);
+    assert!(
+        wait_events(&s.out, lost, "controller gone", &remote, mark, 20),
+        "the remote robots were not lost with the world's bridge: {:?}",
+        comings_and_goings(&s.out)
+    );
+    let mark = events_so_far(&s.out).len();
+    start_world_bridge(&mut procs, &host, &s.run, "bridge-world-again");
+    assert!(
+        wait_events(&s.out, back, "", &remote, mark, 40),
+        "the remote robots did not rejoin through a new world bridge: {:?}",
+        comings_and_goings(&s.out)
+    );
     // the local robots were never lost
     let ev = comings_and_goings(&s.out);
     assert!(
@@ -311,4 +331,49 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     assert_whole_run(&s.out, robots);
     procs.wait_all(Duration::from_secs(20));
     assert_clean(&s.run);
+}
+
+#[test]
+fn a_remote_bridge_that_cannot_reach_the_world_says_so() {
+    // nothing listens on the discard port of this host: no namespace needed
+    let run = unique_run("unreachable");
+    let out = Command::new(&bins().bridge)
+        .args([
+            "remote",
+            "--run",
+            &run,
+            "--connect",
+            "tcp/127.0.0.1:9",
+            "--wait",
+            "1",
+        ])
+        .output()
+        .expect("bridge runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(flock_transport::exit::UNREACHABLE),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("no bridge of run `{run}` answered")),
+        "{err}"
+    );
+    assert!(
+        err.contains("tcp/127.0.0.1:9"),
+        "names where it looked: {err}"
+    );
+    // a malformed endpoint is bad input, named
+    let out = Command::new(&bins().bridge)
+        .args(["remote", "--run", &run, "--connect", "nonsense"])
+        .output()
+        .expect("bridge runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(flock_transport::exit::BAD_INPUT),
+        "{err}"
+    );
+    assert!(err.contains("connect/endpoints"), "{err}");
+    assert_clean(&run);
 }

@@ -11,7 +11,7 @@ use std::time::Duration;
     name = "bridge",
     version,
     about = "Carries a run's services between hosts over Zenoh: agents on another host run unchanged",
-    after_help = "Example, two hosts:\n  on the world's host (10.0.0.1):  bridge world --run r1 --listen tcp/0.0.0.0:7447\n  on the other host:               bridge remote --run r1 --connect tcp/10.0.0.1:7447\n                                   agent --run r1 --id 6 --wait"
+    after_help = "Example, two hosts:\n  on the world's host (10.0.0.1):  bridge world --run r1 --listen tcp/0.0.0.0:7447\n  on the other host:               bridge remote --run r1 --connect tcp/10.0.0.1:7447\n                                   agent --run r1 --id 6 --wait\n"
 )]
 struct Cli {
     #[command(subcommand)]

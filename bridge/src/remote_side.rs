@@ -48,6 +48,13 @@ struct Robot {
     last: Option<(u64, Outbound, u64, u64)>,
 }
 
+/// What this side holds of Zenoh while it serves.
+struct Keys {
+    /// Held: a subscriber listens as long as it lives.
+    _subscribers: [zenoh::pubsub::Subscriber<()>; 3],
+    torques: Vec<zenoh::pubsub::Publisher<'static>>,
+}
+
 /// How often the pids of the agents here are looked at.
 const PID_CHECK: Duration = Duration::from_millis(20);
 
@@ -112,18 +119,20 @@ impl RemoteSide {
         out
     }
 
-    fn serve_inner(&mut self) -> Result<(), BridgeError> {
+    /// The run's keys this side listens to, and its torque publishers (one
+    /// per robot, in the run's order).
+    fn open_keys(&self) -> Result<Keys, BridgeError> {
         let z = |what: &'static str| {
             move |e: zenoh::Error| BridgeError::Zenoh {
                 what,
                 detail: e.to_string(),
             }
         };
-        let run = self.run.clone();
+        let run = &self.run;
         let inbox = self.inbox.clone();
-        let _nbhds = self
+        let nbhds = self
             .session
-            .declare_subscriber(keys::nbhds(&run))
+            .declare_subscriber(keys::nbhds(run))
             .callback(move |s| {
                 let t_ns = monotonic_ns();
                 if let Some((id, None)) = keys::id_of(s.key_expr().as_str()) {
@@ -137,34 +146,44 @@ impl RemoteSide {
             .wait()
             .map_err(z("subscribing to the neighbourhoods"))?;
         let inbox = self.inbox.clone();
-        let _world = self
+        let world = self
             .session
             .liveliness()
-            .declare_subscriber(keys::world_bridge(&run))
+            .declare_subscriber(keys::world_bridge(run))
             .history(true)
             .callback(move |s| inbox.push(Inbound::WorldBridge(s.kind() == SampleKind::Put)))
             .wait()
             .map_err(z("watching the world's bridge"))?;
         let inbox = self.inbox.clone();
-        let _end = self
+        let end = self
             .session
-            .declare_subscriber(keys::end(&run))
+            .declare_subscriber(keys::end(run))
             .callback(move |_| inbox.push(Inbound::End))
             .wait()
             .map_err(z("watching for the end of the run"))?;
-        let torque_pubs = self
+        let torques = self
             .info
             .robots
             .iter()
             .map(|&id| {
                 self.session
-                    .declare_publisher(keys::torque(&run, id, &self.zid))
+                    .declare_publisher(keys::torque(run, id, &self.zid))
                     .congestion_control(zenoh::qos::CongestionControl::Block)
                     .express(true)
                     .wait()
                     .map_err(z("declaring a torque publisher"))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        Ok(Keys {
+            _subscribers: [nbhds, world, end],
+            torques,
+        })
+    }
+
+    fn serve_inner(&mut self) -> Result<(), BridgeError> {
+        let run = self.run.clone();
+        let keys = self.open_keys()?;
+        let torque_pubs = &keys.torques;
         (self.log)(&format!(
             "offering run `{}` ({} robots) on this host; start agents with `agent --run {} --id <i> --wait`",
             run,
@@ -211,7 +230,7 @@ impl RemoteSide {
             }
             if last_pids.elapsed() >= PID_CHECK {
                 last_pids = Instant::now();
-                self.check_pids(&torque_pubs, &mut buf);
+                self.check_pids(torque_pubs, &mut buf);
             }
             let fds = [self.inbox.fd(), self.ports.ready_fd()];
             ready = wait_readable(&fds, PID_CHECK.as_nanos() as u64)

@@ -16,25 +16,25 @@ static SERIAL: Mutex<()> = Mutex::new(());
 /// The world's bridge listens here (on the link's address of this host).
 const PORT: u16 = 7447;
 
-/// A flock split over two hosts: the world, its bridge, the leader and the
-/// agents of the robots not in `remote` here; a bridge and the agents of
-/// `remote` on `host` (with `--wait`, so that they outlive a bridge that
-/// dies and serve the next one).
-fn start_split(
-    procs: &mut Procs,
-    host: &EmulatedHost,
-    s: &Setup,
-    mode: &str,
-    remote: &[u32],
-    world_args: &[&str],
-) {
+/// Where the processes of a split flock run.
+struct Split<'a> {
+    /// The robots whose agents run on the second host.
+    remote: &'a [u32],
+    /// The leader process runs there too, with this scenario file (one the
+    /// second host can read: its /tmp is its own).
+    remote_leader: Option<&'a Path>,
+}
+
+/// A flock split over two hosts: the world, its bridge, (the leader) and
+/// the agents of the robots not remote here; a bridge, (the leader) and the
+/// remote agents on `host` (with `--wait`, so that they outlive a bridge
+/// that dies and serve the next one).
+fn start_split(procs: &mut Procs, host: &EmulatedHost, s: &Setup, mode: &str, split: Split) {
+    let remote = split.remote;
     let sc = flock_transport::load_scenario(&s.scen).expect("scenario");
-    procs.spawn(
-        "world",
-        world_cmd(&s.scen, mode, &s.run, &s.out).args(world_args),
-    );
+    procs.spawn("world", &mut world_cmd(&s.scen, mode, &s.run, &s.out));
     start_world_bridge(procs, host, &s.run, "bridge-world");
-    if sc.leader.is_some() {
+    if sc.leader.is_some() && split.remote_leader.is_none() {
         procs.spawn("leader", &mut leader_cmd(&s.run, &s.scen));
     }
     for &id in sc.ids.iter().filter(|id| !remote.contains(id)) {
@@ -43,6 +43,14 @@ fn start_split(
     start_remote_bridge(procs, host, &s.run, "bridge-remote");
     for &id in remote {
         start_remote_agent(procs, host, &s.run, id, &format!("remote-{id}"));
+    }
+    if let Some(scen) = split.remote_leader.filter(|_| sc.leader.is_some()) {
+        procs.spawn(
+            "remote-leader",
+            host.command(&bins().leader)
+                .args(["--run", &s.run, "--wait-world", "60", "--scenario"])
+                .arg(scen),
+        );
     }
 }
 
@@ -131,14 +139,21 @@ fn wait_events(out: &Path, kind: &str, detail: &str, ids: &[u32], skip: usize, s
 }
 
 #[test]
-fn lockstep_ch7_with_half_the_agents_on_a_second_host_equals_in_process() {
+fn lockstep_ch7_with_half_the_agents_and_the_leader_on_a_second_host_equals_in_process() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let Some(host) = EmulatedHost::up("lockstep over the bridge") else {
         return;
     };
     let s = Setup::new("bridge-lockstep", "thesis-ch7.toml", 20.0);
     let mut procs = Procs::default();
-    start_split(&mut procs, &host, &s, "lockstep", &[6, 7, 8, 9, 10], &[]);
+    // half the agents and the leader on the second host (the shipped
+    // scenario is the 20 s one; the second host reads it from this disk)
+    let shipped = scenario("thesis-ch7.toml");
+    let split = Split {
+        remote: &[6, 7, 8, 9, 10],
+        remote_leader: Some(&shipped),
+    };
+    start_split(&mut procs, &host, &s, "lockstep", split);
     let st = procs
         .wait("world", Duration::from_secs(600))
         .expect("the world finishes");
@@ -184,7 +199,11 @@ fn realtime_ch6_over_the_bridge_completes_with_its_hops_in_the_latency_report() 
     let s = Setup::new("bridge-realtime", "thesis-ch6.toml", 5.0);
     let mut procs = Procs::default();
     let remote = [5, 6, 7, 8];
-    start_split(&mut procs, &host, &s, "realtime", &remote, &[]);
+    let split = Split {
+        remote: &remote,
+        remote_leader: None,
+    };
+    start_split(&mut procs, &host, &s, "realtime", split);
     let st = procs
         .wait("world", Duration::from_secs(180))
         .expect("the world finishes");
@@ -242,7 +261,11 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     let s = Setup::new("bridge-faults", "thesis-ch6.toml", 120.0);
     let mut procs = Procs::default();
     let remote = [6, 7, 8];
-    start_split(&mut procs, &host, &s, "realtime", &remote, &[]);
+    let split = Split {
+        remote: &remote,
+        remote_leader: None,
+    };
+    start_split(&mut procs, &host, &s, "realtime", split);
     assert!(
         wait_for_bytes(
             &s.out.join("trajectory.csv"),

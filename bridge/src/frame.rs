@@ -10,7 +10,7 @@
 //! (the remote bridge checks it once, on the run's description).
 
 use flock::body::Body;
-use flock_transport::msg::{NeighbourhoodHeader, TorqueMsg, WireBody};
+use flock_transport::msg::{LeaderMsg, LeaderRequest, NeighbourhoodHeader, TorqueMsg, WireBody};
 use thiserror::Error;
 
 /// "FLB1": the frame format, version 1.
@@ -42,6 +42,10 @@ unsafe impl Plain for NeighbourhoodHeader {}
 unsafe impl Plain for WireBody {}
 // SAFETY: as above.
 unsafe impl Plain for TorqueMsg {}
+// SAFETY: as above.
+unsafe impl Plain for LeaderRequest {}
+// SAFETY: as above.
+unsafe impl Plain for LeaderMsg {}
 
 fn bytes_of<T: Plain>(t: &T) -> &[u8] {
     // SAFETY: T is plain data without padding (every byte initialised).
@@ -149,12 +153,17 @@ pub enum Upstream {
         echo: Outbound,
         held_ns: u64,
     },
-    /// The robot's controller is gone ([`flock_transport::msg::gone`]).
+    /// The robot's controller (or the leader) is gone
+    /// ([`flock_transport::msg::gone`]).
     Gone { reason: u32 },
+    /// The leader process's message (a hello or a state).
+    Leader(LeaderMsg),
 }
 
 const TQ_KIND: u32 = 2;
 const GONE_KIND: u32 = 3;
+const LEADER_REQUEST_KIND: u32 = 4;
+const LEADER_KIND: u32 = 5;
 const TQ_HEAD: usize = 8 + 24;
 
 /// An upstream frame (remote → world side).
@@ -172,6 +181,10 @@ pub fn encode_upstream(out: &mut Vec<u8>, up: &Upstream) {
         Upstream::Gone { reason } => {
             out.extend_from_slice(&GONE_KIND.to_ne_bytes());
             out.extend_from_slice(&reason.to_ne_bytes());
+        }
+        Upstream::Leader(m) => {
+            out.extend_from_slice(&LEADER_KIND.to_ne_bytes());
+            out.extend_from_slice(bytes_of(m));
         }
     }
 }
@@ -195,6 +208,29 @@ pub fn decode_upstream(b: &[u8]) -> Result<Upstream, FrameError> {
             Ok(Upstream::Gone {
                 reason: u32_at(b, 8),
             })
+        }
+        LEADER_KIND => {
+            need(b, 8 + std::mem::size_of::<LeaderMsg>())?;
+            Ok(Upstream::Leader(read(&b[8..])))
+        }
+        k => Err(FrameError::Kind(k)),
+    }
+}
+
+/// A request to the leader (world side → the leader's host).
+pub fn encode_leader_request(out: &mut Vec<u8>, r: &LeaderRequest) {
+    out.clear();
+    out.extend_from_slice(&MAGIC.to_ne_bytes());
+    out.extend_from_slice(&LEADER_REQUEST_KIND.to_ne_bytes());
+    out.extend_from_slice(bytes_of(r));
+}
+
+pub fn decode_leader_request(b: &[u8]) -> Result<LeaderRequest, FrameError> {
+    check_magic(b)?;
+    match u32_at(b, 4) {
+        LEADER_REQUEST_KIND => {
+            need(b, 8 + std::mem::size_of::<LeaderRequest>())?;
+            Ok(read(&b[8..]))
         }
         k => Err(FrameError::Kind(k)),
     }
@@ -305,6 +341,15 @@ mod tests {
                 held_ns: 3,
             },
             Upstream::Gone { reason: 2 },
+            Upstream::Leader(LeaderMsg {
+                step: 9,
+                pid: 3,
+                state: WireBody {
+                    p: [odd(2), 1.0],
+                    ..Default::default()
+                },
+                ..Default::default()
+            }),
         ];
         let mut buf = Vec::new();
         for up in ups {
@@ -312,6 +357,9 @@ mod tests {
             let back = decode_upstream(&buf).unwrap();
             match (back, up) {
                 (Upstream::Torque { msg: a, .. }, Upstream::Torque { msg: b, .. }) => {
+                    assert_eq!(bytes_of(&a), bytes_of(&b))
+                }
+                (Upstream::Leader(a), Upstream::Leader(b)) => {
                     assert_eq!(bytes_of(&a), bytes_of(&b))
                 }
                 (a, b) => assert_eq!(a, b),

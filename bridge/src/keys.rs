@@ -9,6 +9,9 @@
 //! | `flock/<run>/agent/<id>/<zid>` | liveliness: robot `id` has a controller behind the bridge `zid` | remote |
 //! | `flock/<run>/nbhd/<id>` | robot `id`'s neighbourhoods | world side → remote |
 //! | `flock/<run>/torque/<id>/<zid>` | its torques, hellos and "gone" | remote → world side |
+//! | `flock/<run>/leader/<zid>` | liveliness: the leader process is behind the bridge `zid` | remote |
+//! | `flock/<run>/leader-request` | the world's requests to the leader | world side → remote |
+//! | `flock/<run>/leader-state/<zid>` | the leader's states, hello and "gone" | remote → world side |
 
 use flock_transport::RunName;
 
@@ -48,6 +51,34 @@ pub fn torques(run: &RunName) -> String {
     format!("flock/{run}/torque/*/*")
 }
 
+pub fn leader(run: &RunName, zid: &str) -> String {
+    format!("flock/{run}/leader/{zid}")
+}
+
+pub fn leaders(run: &RunName) -> String {
+    format!("flock/{run}/leader/*")
+}
+
+pub fn leader_request(run: &RunName) -> String {
+    format!("flock/{run}/leader-request")
+}
+
+pub fn leader_state(run: &RunName, zid: &str) -> String {
+    format!("flock/{run}/leader-state/{zid}")
+}
+
+pub fn leader_states(run: &RunName) -> String {
+    format!("flock/{run}/leader-state/*")
+}
+
+/// The bridge's zid at the end of a leader key (`…/leader/<zid>`,
+/// `…/leader-state/<zid>`).
+pub fn zid_of(key: &str) -> Option<&str> {
+    key.rsplit_once('/')
+        .map(|(_, z)| z)
+        .filter(|z| !z.is_empty())
+}
+
 /// The robot id (and the bridge's zid, when the key has one) of a key of
 /// the kinds above: `flock/<run>/<kind>/<id>[/<zid>]`.
 pub fn id_of(key: &str) -> Option<(u32, Option<&str>)> {
@@ -70,5 +101,8 @@ mod tests {
         assert_eq!(id_of(&torque(&r, 3, "z9")), Some((3, Some("z9"))));
         assert_eq!(id_of("flock/r-1/nbhd/x"), None);
         assert_eq!(id_of("flock/r-1"), None);
+        assert_eq!(zid_of(&leader(&r, "q7")), Some("q7"));
+        assert_eq!(zid_of(&leader_state(&r, "q7")), Some("q7"));
+        assert_eq!(id_of(&leader(&r, "q7")), None, "not a robot's key");
     }
 }

@@ -16,7 +16,7 @@ use crate::keys;
 use crate::run_info::RunInfo;
 use crate::{BridgeError, Log};
 use flock::body::Body;
-use flock_transport::msg::{gone, monotonic_ns, TorqueMsg, HELLO_STEP};
+use flock_transport::msg::{gone, monotonic_ns, TorqueMsg, HELLO_STEP, LEADER_ID};
 use flock_transport::ports::WorldPorts;
 use flock_transport::registry::{self, pid_alive, WorldRecord};
 use flock_transport::wait::wait_readable;
@@ -26,9 +26,13 @@ use std::time::{Duration, Instant};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+mod leader;
+
 enum Inbound {
     /// A neighbourhood frame for robot `id`, taken at `t_ns`.
     Nbhd { id: u32, bytes: Vec<u8>, t_ns: u64 },
+    /// A request of the world to the leader.
+    LeaderRequest(Vec<u8>),
     /// The world's bridge is there (`true`) or its token went.
     WorldBridge(bool),
     /// The run is over.
@@ -51,8 +55,10 @@ struct Robot {
 /// What this side holds of Zenoh while it serves.
 struct Keys {
     /// Held: a subscriber listens as long as it lives.
-    _subscribers: [zenoh::pubsub::Subscriber<()>; 3],
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     torques: Vec<zenoh::pubsub::Publisher<'static>>,
+    /// The leader's states (when the run has a leader).
+    leader_state: Option<zenoh::pubsub::Publisher<'static>>,
 }
 
 /// How often the pids of the agents here are looked at.
@@ -65,6 +71,8 @@ pub struct RemoteSide {
     zid: String,
     ports: WorldPorts,
     robots: Vec<Robot>,
+    /// The leader process here, if it is here.
+    leader: Robot,
     inbox: Arc<Inbox<Inbound>>,
     log: Log,
 }
@@ -82,11 +90,11 @@ impl RemoteSide {
     ) -> Result<Self, BridgeError> {
         let info = ask_run_info(run, &session, wait, reach, &log)?;
         info.compatibility().map_err(BridgeError::Refused)?;
-        let ports = WorldPorts::create(run, &info.robots, false, info.robots.len().max(1))?;
+        let ports = WorldPorts::create(run, &info.robots, info.leader, info.robots.len().max(1))?;
         let rec = WorldRecord::with_path(
             run,
             info.robots.clone(),
-            false,
+            info.leader,
             &info.mode,
             &info.scenario,
             "",
@@ -106,6 +114,7 @@ impl RemoteSide {
             zid,
             ports,
             robots,
+            leader: Robot::default(),
             inbox: Arc::new(Inbox::new().map_err(BridgeError::os("an eventfd"))?),
             log,
         })
@@ -174,9 +183,17 @@ impl RemoteSide {
                     .map_err(z("declaring a torque publisher"))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let mut subscribers = vec![nbhds, world, end];
+        let mut leader_state = None;
+        if self.info.leader {
+            let (sub, publisher) = self.leader_keys()?;
+            subscribers.push(sub);
+            leader_state = Some(publisher);
+        }
         Ok(Keys {
-            _subscribers: [nbhds, world, end],
+            _subscribers: subscribers,
             torques,
+            leader_state,
         })
     }
 
@@ -206,6 +223,7 @@ impl RemoteSide {
                         Inbound::Nbhd { id, bytes, t_ns } => {
                             self.neighbourhood(id, &bytes, t_ns, &mut bodies)?
                         }
+                        Inbound::LeaderRequest(bytes) => self.leader_request(&bytes)?,
                         Inbound::WorldBridge(true) => (self.log)("the world's bridge is there"),
                         Inbound::WorldBridge(false) => (self.log)(
                             "the world's bridge is out of reach (gone, or the link lost); waiting for it",
@@ -225,12 +243,19 @@ impl RemoteSide {
                 for id in ids {
                     if let Some(a) = self.index(id as u32) {
                         self.upstream(a, &torque_pubs[a], &mut buf)?;
+                    } else if id == LEADER_ID as usize {
+                        if let Some(p) = &keys.leader_state {
+                            self.leader_upstream(p, &mut buf)?;
+                        }
                     }
                 }
             }
             if last_pids.elapsed() >= PID_CHECK {
                 last_pids = Instant::now();
                 self.check_pids(torque_pubs, &mut buf);
+                if let Some(p) = &keys.leader_state {
+                    self.check_leader_pid(p, &mut buf);
+                }
             }
             let fds = [self.inbox.fd(), self.ports.ready_fd()];
             ready = wait_readable(&fds, PID_CHECK.as_nanos() as u64)

@@ -17,6 +17,8 @@ pub struct RunInfo {
     pub iceoryx2: String,
     pub run: String,
     pub robots: Vec<u32>,
+    /// The run has a leader process.
+    pub leader: bool,
     pub mode: String,
     pub scenario: String,
 }
@@ -29,6 +31,7 @@ impl RunInfo {
             iceoryx2: ICEORYX2_VERSION.into(),
             run: world.run.clone(),
             robots: world.robots.clone(),
+            leader: world.leader,
             mode: world.mode.clone(),
             scenario: world.scenario.clone(),
         }

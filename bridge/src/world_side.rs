@@ -28,6 +28,8 @@ use std::time::{Duration, Instant};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+mod leader;
+
 /// What Zenoh's threads hand over.
 enum Inbound {
     /// A remote controller of robot `id` said hello (its token appeared).
@@ -41,6 +43,11 @@ enum Inbound {
         bytes: Vec<u8>,
         t_ns: u64,
     },
+    /// The leader process behind bridge `owner` appeared (`true`) or its
+    /// token went.
+    Leader { owner: String, there: bool },
+    /// A frame of the leader behind bridge `owner`.
+    LeaderUp { owner: String, bytes: Vec<u8> },
 }
 
 /// One robot this bridge holds on the world's services.
@@ -59,6 +66,21 @@ struct Claim {
 /// back.
 const GONE_GRACE: Duration = Duration::from_secs(2);
 
+/// What this side holds of Zenoh while it relays.
+struct Keys {
+    _queryable: zenoh::query::Queryable<()>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+/// A Zenoh error of doing `what`.
+pub(crate) fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> BridgeError {
+    move |e| BridgeError::Zenoh {
+        what,
+        detail: e.to_string(),
+    }
+}
+
 /// How often the world's liveness is looked at.
 const WORLD_CHECK: Duration = Duration::from_millis(200);
 
@@ -69,6 +91,9 @@ pub struct WorldSide {
     inbox: Arc<Inbox<Inbound>>,
     claims: BTreeMap<u32, Claim>,
     refused: BTreeMap<u32, String>,
+    /// The leader, when it is on another host.
+    leader: Option<leader::LeaderClaim>,
+    leader_request_pub: Option<zenoh::pubsub::Publisher<'static>>,
     log: Log,
 }
 
@@ -89,6 +114,8 @@ impl WorldSide {
             inbox: Arc::new(Inbox::new().map_err(BridgeError::os("an eventfd"))?),
             claims: BTreeMap::new(),
             refused: BTreeMap::new(),
+            leader: None,
+            leader_request_pub: None,
             log,
         })
     }
@@ -96,34 +123,53 @@ impl WorldSide {
     /// Relays until the world is gone (or a signal): declares the run's
     /// keys, then waits on the claimed robots' wake-ups and on Zenoh.
     pub fn serve(mut self) -> Result<(), BridgeError> {
-        let z = |what: &'static str| {
-            move |e: zenoh::Error| BridgeError::Zenoh {
-                what,
-                detail: e.to_string(),
-            }
-        };
         let run = self.run.clone();
+        let _keys = self.open_keys()?;
+        if self.world.leader {
+            self.leader_request_pub = Some(
+                self.session
+                    .declare_publisher(keys::leader_request(&run))
+                    .congestion_control(zenoh::qos::CongestionControl::Block)
+                    .express(true)
+                    .wait()
+                    .map_err(zerr("declaring the leader's request publisher"))?,
+            );
+        }
+        (self.log)(&format!(
+            "relaying run `{}` (world pid {}, robots {}) for agents on other hosts",
+            run,
+            self.world.pid,
+            self.world.robots.len()
+        ));
+        let outcome = self.relay();
+        let _ = self.session.put(keys::end(&run), "end").wait();
+        outcome
+    }
+
+    /// The run's description (a queryable), this bridge's token, and the
+    /// subscriptions to the remote agents (and leader) and what they send.
+    fn open_keys(&self) -> Result<Keys, BridgeError> {
+        let run = &self.run;
         let info = serde_json::to_string(&RunInfo::of(&self.world)).expect("serialises");
-        let world_key = keys::world(&run);
-        let _queryable = self
+        let queryable = self
             .session
-            .declare_queryable(&world_key)
+            .declare_queryable(keys::world(run))
             .callback(move |q| {
                 let _ = q.reply(q.key_expr().clone(), info.clone()).wait();
             })
             .wait()
-            .map_err(z("declaring the run's description"))?;
-        let _token = self
+            .map_err(zerr("declaring the run's description"))?;
+        let token = self
             .session
             .liveliness()
-            .declare_token(keys::world_bridge(&run))
+            .declare_token(keys::world_bridge(run))
             .wait()
-            .map_err(z("declaring this bridge's liveliness"))?;
+            .map_err(zerr("declaring this bridge's liveliness"))?;
         let inbox = self.inbox.clone();
-        let _agents = self
+        let agents = self
             .session
             .liveliness()
-            .declare_subscriber(keys::agents(&run))
+            .declare_subscriber(keys::agents(run))
             .history(true)
             .callback(move |s| {
                 if let Some((id, Some(owner))) = keys::id_of(s.key_expr().as_str()) {
@@ -135,11 +181,11 @@ impl WorldSide {
                 }
             })
             .wait()
-            .map_err(z("subscribing to the remote agents"))?;
+            .map_err(zerr("subscribing to the remote agents"))?;
         let inbox = self.inbox.clone();
-        let _torques = self
+        let torques = self
             .session
-            .declare_subscriber(keys::torques(&run))
+            .declare_subscriber(keys::torques(run))
             .callback(move |s| {
                 let t_ns = monotonic_ns();
                 if let Some((id, Some(owner))) = keys::id_of(s.key_expr().as_str()) {
@@ -152,16 +198,16 @@ impl WorldSide {
                 }
             })
             .wait()
-            .map_err(z("subscribing to the torques"))?;
-        (self.log)(&format!(
-            "relaying run `{}` (world pid {}, robots {}) for agents on other hosts",
-            run,
-            self.world.pid,
-            self.world.robots.len()
-        ));
-        let outcome = self.relay();
-        let _ = self.session.put(keys::end(&run), "end").wait();
-        outcome
+            .map_err(zerr("subscribing to the torques"))?;
+        let mut subscribers = vec![agents, torques];
+        if self.world.leader {
+            subscribers.extend(self.leader_keys()?);
+        }
+        Ok(Keys {
+            _queryable: queryable,
+            _token: token,
+            _subscribers: subscribers,
+        })
     }
 
     fn relay(&mut self) -> Result<(), BridgeError> {
@@ -184,7 +230,8 @@ impl WorldSide {
                 }
                 self.drop_departed();
             }
-            let mut fds = vec![self.inbox.fd()];
+            let leader_fd = self.leader.as_ref().map(|l| l.ports.wake_fd());
+            let mut fds = vec![self.inbox.fd(), leader_fd.unwrap_or(-1)];
             let ids: Vec<u32> = self.claims.keys().copied().collect();
             fds.extend(ids.iter().map(|id| self.claims[id].ports.wake_fd()));
             let ready = wait_readable(&fds, WORLD_CHECK.as_nanos() as u64)
@@ -194,8 +241,11 @@ impl WorldSide {
                     self.inbound(m)?;
                 }
             }
+            if ready[1] {
+                self.forward_leader_request(&mut frame_buf)?;
+            }
             for (k, id) in ids.iter().enumerate() {
-                if ready[k + 1] {
+                if ready[k + 2] {
                     self.forward_neighbourhood(*id, &mut bodies, &mut frame_buf)?;
                 }
             }
@@ -241,6 +291,8 @@ impl WorldSide {
                 self.gone(id, &owner, gone::LINK);
                 Ok(())
             }
+            Inbound::Leader { owner, there } => self.leader_token(owner, there),
+            Inbound::LeaderUp { owner, bytes } => self.leader_up(&owner, &bytes),
             Inbound::Up {
                 id,
                 owner,
@@ -252,6 +304,7 @@ impl WorldSide {
                     Ok(Upstream::Torque { msg, echo, held_ns }) => {
                         self.torque(id, &owner, msg, echo, held_ns, t_ns)?
                     }
+                    Ok(Upstream::Leader(_)) => {}
                     Err(e) => (self.log)(&format!("robot {id}: a frame from {owner} refused: {e}")),
                 }
                 Ok(())

@@ -8,7 +8,7 @@ use super::{leader, MultiProcess, Timing};
 use crate::engine::World;
 use anyhow::Result;
 use flock::body::Body;
-use flock_transport::msg::{command, monotonic_ns, LeaderRequest, LEADER_ID, WORLD_ID};
+use flock_transport::msg::{command, monotonic_ns, LeaderRequest, GONE_STEP, LEADER_ID, WORLD_ID};
 use std::time::{Duration, Instant};
 
 /// What the world knows of the leader process.
@@ -60,12 +60,19 @@ impl MultiProcess {
     pub(super) fn take_leader(&mut self, w: &World, k: u64) -> Result<bool> {
         let mut got = None;
         let mut pid = None;
+        let mut gone = false;
         self.ports.drain_leader(&mut |m| {
-            pid = Some(m.pid);
+            // a leader on another host said gone by its bridge: no sign of
+            // life (the pid is the bridge's); a hello after it is one
+            gone = m.step == GONE_STEP;
+            pid = (!gone).then_some(m.pid);
             if m.step == k {
                 got = Some(m.state);
             }
         })?;
+        if gone && self.leader.alive {
+            self.lose_leader(w);
+        }
         if let Some(p) = pid {
             self.leader.pid = Some(p);
             if !self.leader.alive && self.ports.pid_alive(p) {

@@ -102,6 +102,13 @@ impl LeaderPorts {
         )
     }
 
+    /// The wake-up listener's descriptor (see [`AgentPorts::wake_fd`]).
+    pub fn wake_fd(&self) -> i32 {
+        // SAFETY: only handed out to be polled; the listener keeps it open
+        // as long as these ports live.
+        unsafe { self.wake_listener.file_descriptor().native_handle() }
+    }
+
     /// The newest request waiting (older ones are dropped).
     pub fn newest_request(&self) -> Result<Option<LeaderRequest>, IpcError> {
         let mut newest = None;

@@ -23,7 +23,11 @@ struct Split<'a> {
     /// The leader process runs there too, with this scenario file (one the
     /// second host can read: its /tmp is its own).
     remote_leader: Option<&'a Path>,
+    /// Zenoh's modes of the world's bridge and of the remote one.
+    modes: [&'a str; 2],
 }
+
+const PEERS: [&str; 2] = ["peer", "peer"];
 
 /// A flock split over two hosts: the world, its bridge, (the leader) and
 /// the agents of the robots not remote here; a bridge, (the leader) and the
@@ -33,14 +37,14 @@ fn start_split(procs: &mut Procs, host: &EmulatedHost, s: &Setup, mode: &str, sp
     let remote = split.remote;
     let sc = flock_transport::load_scenario(&s.scen).expect("scenario");
     procs.spawn("world", &mut world_cmd(&s.scen, mode, &s.run, &s.out));
-    start_world_bridge(procs, host, &s.run, "bridge-world");
+    start_world_bridge(procs, host, &s.run, "bridge-world", split.modes[0]);
     if sc.leader.is_some() && split.remote_leader.is_none() {
         procs.spawn("leader", &mut leader_cmd(&s.run, &s.scen));
     }
     for &id in sc.ids.iter().filter(|id| !remote.contains(id)) {
         procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&s.run, id));
     }
-    start_remote_bridge(procs, host, &s.run, "bridge-remote");
+    start_remote_bridge(procs, host, &s.run, "bridge-remote", split.modes[1]);
     for &id in remote {
         start_remote_agent(procs, host, &s.run, id, &format!("remote-{id}"));
     }
@@ -54,7 +58,7 @@ fn start_split(procs: &mut Procs, host: &EmulatedHost, s: &Setup, mode: &str, sp
     }
 }
 
-fn start_world_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str) {
+fn start_world_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str, mode: &str) {
     procs.spawn(
         label,
         Command::new(&bins().bridge).args([
@@ -62,13 +66,15 @@ fn start_world_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: 
             "--run",
             run,
             "--quiet",
+            "--mode",
+            mode,
             "--listen",
             &format!("tcp/{}:{PORT}", host.here),
         ]),
     );
 }
 
-fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str) {
+fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str, mode: &str) {
     procs.spawn(
         label,
         host.command(&bins().bridge).args([
@@ -76,6 +82,8 @@ fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label:
             "--run",
             run,
             "--quiet",
+            "--mode",
+            mode,
             "--connect",
             &format!("tcp/{}:{PORT}", host.here),
         ]),
@@ -152,6 +160,7 @@ fn lockstep_ch7_with_half_the_agents_and_the_leader_on_a_second_host_equals_in_p
     let split = Split {
         remote: &[6, 7, 8, 9, 10],
         remote_leader: Some(&shipped),
+        modes: PEERS,
     };
     start_split(&mut procs, &host, &s, "lockstep", split);
     let st = procs
@@ -191,7 +200,7 @@ fn lockstep_ch7_with_half_the_agents_and_the_leader_on_a_second_host_equals_in_p
 }
 
 #[test]
-fn realtime_ch6_over_the_bridge_completes_with_its_hops_in_the_latency_report() {
+fn realtime_ch6_over_a_zenoh_router_completes_with_its_hops_in_the_latency_report() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let Some(host) = EmulatedHost::up("realtime over the bridge") else {
         return;
@@ -199,9 +208,11 @@ fn realtime_ch6_over_the_bridge_completes_with_its_hops_in_the_latency_report() 
     let s = Setup::new("bridge-realtime", "thesis-ch6.toml", 5.0);
     let mut procs = Procs::default();
     let remote = [5, 6, 7, 8];
+    // Zenoh's router mode on the world's host, a client on the other
     let split = Split {
         remote: &remote,
         remote_leader: None,
+        modes: ["router", "client"],
     };
     start_split(&mut procs, &host, &s, "realtime", split);
     let st = procs
@@ -264,6 +275,7 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     let split = Split {
         remote: &remote,
         remote_leader: None,
+        modes: PEERS,
     };
     start_split(&mut procs, &host, &s, "realtime", split);
     assert!(
@@ -300,7 +312,7 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     );
     // … and a restarted one brings them back (their agents waited for it)
     let mark = events_so_far(&s.out).len();
-    start_remote_bridge(&mut procs, &host, &s.run, "bridge-remote-again");
+    start_remote_bridge(&mut procs, &host, &s.run, "bridge-remote-again", "peer");
     assert!(
         wait_events(&s.out, back, "", &remote, mark, 40),
         "the remote robots did not rejoin: {:?}",
@@ -332,7 +344,7 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
         comings_and_goings(&s.out)
     );
     let mark = events_so_far(&s.out).len();
-    start_world_bridge(&mut procs, &host, &s.run, "bridge-world-again");
+    start_world_bridge(&mut procs, &host, &s.run, "bridge-world-again", "peer");
     assert!(
         wait_events(&s.out, back, "", &remote, mark, 40),
         "the remote robots did not rejoin through a new world bridge: {:?}",

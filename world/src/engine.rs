@@ -13,7 +13,7 @@
 
 use flock::beta::{Disc, Obstacle};
 use flock::body::Body;
-use flock::channel::{Channel, Sender};
+use flock::channel::Channel;
 use flock::control::{Algorithm, View};
 use flock::disturbance::Disturbances;
 use flock::grid::dist;
@@ -25,6 +25,7 @@ use flock::model::{
 use flock::scenario::{Sampling, Scenario};
 
 mod continuous;
+mod neighbourhood;
 
 /// Flocks at least this large have their control laws (and their
 /// neighbourhoods) evaluated on all cores.
@@ -249,59 +250,41 @@ impl World {
 
     /// Step 1: update the links at t_k and build every neighbourhood.
     /// `pair` sees every robot pair closer than R_s (for the metrics).
-    pub fn sense(&mut self, mut pair: impl FnMut(usize, usize, f64)) {
+    ///
+    /// The headings' sin/cos and the links are independent: a big flock
+    /// computes them side by side (each as in one thread: the same bits,
+    /// `pair` called in the same order).
+    pub fn sense(&mut self, pair: impl FnMut(usize, usize, f64) + Send) {
         for (p, r) in self.points.iter_mut().zip(&self.robots) {
             *p = r.p();
         }
         for d in &mut self.demand {
             d.fresh = false;
         }
-        self.sense_headings();
-        let (active, obstacle) = (&self.active, &self.as_obstacle);
-        let act = |i: usize| active[i] && !obstacle[i];
-        if !self.sensed {
-            let sc = &self.scenario;
-            // t = 0: every pair closer than R_s is linked
-            self.links =
-                Links::initial_with_pairs(&self.points, sc.r_s, sc.hysteresis, act, &mut pair);
-            self.initial_edges = self.links.edges().collect();
-            self.sensed = true;
+        let big = self.robots.len() >= PARALLEL_FROM;
+        let World {
+            robots,
+            headings,
+            points,
+            active,
+            as_obstacle,
+            scenario,
+            links,
+            sensed,
+            initial_edges,
+            ..
+        } = self;
+        // the first sensing (t = 0) also finds G(0)
+        let initial = (!std::mem::replace(sensed, true)).then_some(initial_edges);
+        let sense_links =
+            || sense_links(scenario, points, active, as_obstacle, links, initial, pair);
+        if big {
+            rayon::join(|| sense_headings(robots, headings, true), sense_links);
         } else {
-            self.links.update(&self.points, act, &mut pair);
-        }
-        // robots seen as obstacles are still bodies: their pairs too
-        let r_s = self.scenario.r_s;
-        for l in (0..self.n()).filter(|&l| self.active[l] && self.as_obstacle[l]) {
-            for i in (0..self.n()).filter(|&i| i != l && self.active[i]) {
-                // each pair of two lost robots once
-                if self.as_obstacle[i] && i < l {
-                    continue;
-                }
-                let d = dist(self.points[i], self.points[l]);
-                if d < r_s {
-                    pair(i.min(l), i.max(l), d);
-                }
-            }
+            sense_headings(robots, headings, false);
+            sense_links();
         }
         self.build_neighbourhoods();
-    }
-
-    /// (sin θ, cos θ) of every robot at t_k, once per step.
-    fn sense_headings(&mut self) {
-        let one = |r: &RobotState| {
-            let (s, c) = r.theta.sin_cos();
-            (r.theta, s, c)
-        };
-        self.headings.clear();
-        if self.robots.len() >= PARALLEL_FROM {
-            use rayon::prelude::*;
-            self.robots
-                .par_iter()
-                .map(one)
-                .collect_into_vec(&mut self.headings);
-        } else {
-            self.headings.extend(self.robots.iter().map(one));
-        }
     }
 
     /// (sin θ_i, cos θ_i) of robot i's present heading: the one computed
@@ -312,66 +295,6 @@ impl World {
         match self.headings.get(i) {
             Some(&(t, s, c)) if t.to_bits() == theta.to_bits() => (s, c),
             _ => theta.sin_cos(),
-        }
-    }
-
-    fn build_neighbourhoods(&mut self) {
-        let sc = &self.scenario;
-        let nb = &mut self.nb;
-        nb.offsets.clear();
-        nb.bodies.clear();
-        nb.kinds.clear();
-        nb.offsets.push(0);
-        let lost: Vec<usize> = (0..self.robots.len())
-            .filter(|&l| self.active[l] && self.as_obstacle[l])
-            .collect();
-        let k = self.k;
-        let mut channel = self.channel.as_mut();
-        if let Some(c) = channel.as_deref_mut() {
-            c.record(k, self.robots.iter().map(Body::of_robot), self.leader);
-        }
-        // what robot i receives of sender s, whose true body is `truth`
-        let mut receive = |i: usize, s: Sender, truth: Body| match channel.as_deref_mut() {
-            None => Some(truth),
-            Some(c) => c.receive(k, i as u32, s),
-        };
-        // every obstacle where it is at t_k, once per step
-        let discs = obstacles_at(sc, sc.time(self.k));
-        for i in 0..self.robots.len() {
-            if self.active[i] && !self.as_obstacle[i] {
-                let me = &self.robots[i];
-                // order: linked robots by index, the leader, the β-agents;
-                // who is linked, and whether the leader is in range, are the
-                // world's truth, what robot i has of them is the channel's
-                for &j in self.links.neighbours(i) {
-                    let truth = Body::of_robot(&self.robots[j as usize]);
-                    if let Some(b) = receive(i, Sender::Robot(j), truth) {
-                        nb.bodies.push(b);
-                        nb.kinds.push(NeighbourKind::Robot(j));
-                    }
-                }
-                if let Some(l) = leader_in_range(sc, me, self.leader) {
-                    if let Some(b) = receive(i, Sender::Leader, l) {
-                        nb.bodies.push(b);
-                        nb.kinds.push(NeighbourKind::Leader);
-                    }
-                }
-                for (k, o) in discs.iter().enumerate() {
-                    let b = o.beta_agent(me, sc.params_of(i).d, sc.reading.beta_velocity);
-                    if dist(me.p(), b.p) < sc.r_s {
-                        nb.bodies.push(b);
-                        nb.kinds.push(NeighbourKind::Beta(k as u32));
-                    }
-                }
-                for &l in &lost {
-                    let b = lost_robot_beta(sc, self.robots[l].p(), me, i);
-                    if dist(me.p(), b.p) < sc.r_s {
-                        nb.bodies.push(b);
-                        nb.kinds.push(NeighbourKind::LostRobot(l as u32));
-                    }
-                }
-            }
-            nb.offsets.push(nb.bodies.len());
         }
     }
 
@@ -530,6 +453,60 @@ impl World {
         match &self.disturbances {
             None => derivative_at(s, tau, p, heading),
             Some(d) => derivative_forced_at(s, tau, d.at(i), p, heading),
+        }
+    }
+}
+
+/// (θ, sin θ, cos θ) of every robot at t_k into `out`, once per step
+/// (on every core when `parallel`).
+fn sense_headings(robots: &[RobotState], out: &mut Vec<(f64, f64, f64)>, parallel: bool) {
+    let one = |r: &RobotState| {
+        let (s, c) = r.theta.sin_cos();
+        (r.theta, s, c)
+    };
+    out.clear();
+    if parallel {
+        use rayon::prelude::*;
+        robots.par_iter().map(one).collect_into_vec(out);
+    } else {
+        out.extend(robots.iter().map(one));
+    }
+}
+
+/// The links at t_k (at t = 0, the first sensing, every pair closer than
+/// R_s; then the hysteresis rule), and the pairs of robots seen as
+/// obstacles, every pair closer than R_s given to `pair`. At the first
+/// sensing, `initial` gets G(0)'s edges.
+fn sense_links(
+    sc: &Scenario,
+    points: &[[f64; 2]],
+    active: &[bool],
+    as_obstacle: &[bool],
+    links: &mut Links,
+    initial: Option<&mut Vec<(usize, usize)>>,
+    mut pair: impl FnMut(usize, usize, f64),
+) {
+    let act = |i: usize| active[i] && !as_obstacle[i];
+    match initial {
+        Some(edges) => {
+            // t = 0: every pair closer than R_s is linked
+            *links = Links::initial_with_pairs(points, sc.r_s, sc.hysteresis, act, &mut pair);
+            *edges = links.edges().collect();
+        }
+        None => links.update(points, act, &mut pair),
+    }
+    // robots seen as obstacles are still bodies: their pairs too
+    let n = points.len();
+    for l in (0..n).filter(|&l| active[l] && as_obstacle[l]) {
+        for i in (0..n).filter(|&i| i != l && active[i]) {
+            // each pair of two lost robots once
+            if as_obstacle[i] && i < l {
+                continue;
+            }
+            let d = dist(points[i], points[l]);
+            if d < sc.r_s {
+                pair(i.min(l), i.max(l), d);
+            }
         }
     }
 }

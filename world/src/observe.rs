@@ -14,6 +14,17 @@ pub use crate::report::{DemandReport, Event, Peak, ProcessReport, Stamp, StepMet
 /// Consensus tolerance of the summary (SPEC: every error below 0.01).
 pub const CONSENSUS_TOL: f64 = 0.01;
 
+/// What [`Observer::flock_metrics`] finds of one step.
+struct FlockMetrics {
+    g0_kept: bool,
+    radius: f64,
+    fc: ConsensusErrors,
+    lc: Option<ConsensusErrors>,
+    min_distance: f64,
+    min_clear: f64,
+    onsets: u64,
+}
+
 /// Accumulates the per-step metrics into the summary.
 #[derive(Debug)]
 pub struct Observer {
@@ -88,20 +99,26 @@ impl Observer {
         // the flock: robots in the world and not seen as obstacles
         let member: Vec<bool> = (0..n).map(|i| w.member(i)).collect();
         let act: Vec<usize> = (0..n).filter(|&i| member[i]).collect();
-        let (connectivity, comps) = connectivity(w, &member, &act);
-        let g0_kept = w
-            .initial_edges
-            .iter()
-            .all(|&(i, j)| w.links.are_linked(i, j));
-        let bodies: Vec<Body> = act.iter().map(|&i| Body::of_robot(&w.robots[i])).collect();
-        let radius = cohesive_radius(bodies.iter().map(|b| b.p));
-        let fc = flock_consensus(bodies.iter());
-        let lc = w.leader.map(|l| leader_consensus(bodies.iter(), &l));
-        let min_distance = self.min_distance(w, &act);
-        let (min_clear, onsets) = self.contacts(w, &act);
+        // three independent parts, each computed as in one thread (the
+        // same bits): big flocks run them side by side
+        let comps = || connectivity(w, &member, &act);
+        let rest = |o: &mut Self| o.flock_metrics(w, &act);
+        let ((connectivity, comps), (flock, lyapunov)) = if n >= crate::engine::PARALLEL_FROM {
+            rayon::join(comps, || rayon::join(|| rest(self), || lyapunov(w)))
+        } else {
+            (comps(), (rest(self), lyapunov(w)))
+        };
+        let FlockMetrics {
+            g0_kept,
+            radius,
+            fc,
+            lc,
+            min_distance,
+            min_clear,
+            onsets,
+        } = flock;
         let collisions = self.colliding.len();
 
-        let lyapunov = lyapunov(w);
         let m = StepMetrics {
             t: Stamp::new(w.t(), w.scenario.step),
             connectivity,
@@ -123,6 +140,30 @@ impl Observer {
         self.pair_min = f64::INFINITY;
         self.fold(w, &m, onsets, fc, lc);
         m
+    }
+
+    /// The metrics of the flock's states and of its contacts (the
+    /// colliding set becomes this step's).
+    fn flock_metrics(&mut self, w: &World, act: &[usize]) -> FlockMetrics {
+        let g0_kept = w
+            .initial_edges
+            .iter()
+            .all(|&(i, j)| w.links.are_linked(i, j));
+        let bodies: Vec<Body> = act.iter().map(|&i| Body::of_robot(&w.robots[i])).collect();
+        let radius = cohesive_radius(bodies.iter().map(|b| b.p));
+        let fc = flock_consensus(bodies.iter());
+        let lc = w.leader.map(|l| leader_consensus(bodies.iter(), &l));
+        let min_distance = self.min_distance(w, act);
+        let (min_clear, onsets) = self.contacts(w, act);
+        FlockMetrics {
+            g0_kept,
+            radius,
+            fc,
+            lc,
+            min_distance,
+            min_clear,
+            onsets,
+        }
     }
 
     /// The minimum distance between robots of the flock: the pairs within

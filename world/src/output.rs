@@ -40,6 +40,7 @@ use flock::model::Torque;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+mod bin_step;
 mod block;
 pub mod compact;
 mod export;
@@ -116,7 +117,8 @@ pub struct BinPlan {
 pub const BIN_MAGIC: [u8; 8] = *b"FLOCKTRJ";
 pub const BIN_VERSION: u32 = 2;
 
-/// One step of `trajectory.bin`.
+/// One step of `trajectory.bin` (written by `bin_step::encode`, read
+/// with bincode).
 #[derive(Debug, Serialize, Deserialize)]
 pub struct BinStep {
     pub k: u64,
@@ -229,9 +231,9 @@ fn log_robots(traj: &mut Trajectory, t: &str, w: &World, torques: &[Torque]) -> 
             }
         }
         Trajectory::Bin(f) => {
-            let rows = active().map(|i| robot_row(w, torques, i)).collect();
-            let rec = BinStep { k: w.k, rows };
-            bincode::serde::encode_into_std_write(&rec, f, bincode::config::standard())?;
+            // the bytes bincode would write of a BinStep (bin_step's test)
+            let robots: Vec<usize> = active().collect();
+            f.append(|buf| bin_step::encode(buf, w.k, &robots, |i| robot_row(w, torques, i)));
         }
         Trajectory::Mcap(_) => {}
         Trajectory::Compact(c) => c.step(w.k, active().map(|i| robot_row(w, torques, i))),

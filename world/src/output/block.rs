@@ -88,6 +88,12 @@ impl BlockFile {
         self.inner.borrow().path.clone()
     }
 
+    /// Appends to the gathered bytes with `put` (one borrow for a whole
+    /// record, instead of one `write` per field).
+    pub(crate) fn append(&self, put: impl FnOnce(&mut Vec<u8>)) {
+        put(&mut self.inner.borrow_mut().buf);
+    }
+
     /// Marks the end of a step in the gathered bytes: a write ends there.
     pub fn mark(&self) {
         let mut g = self.inner.borrow_mut();

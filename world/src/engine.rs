@@ -27,6 +27,8 @@ use flock::scenario::{Sampling, Scenario};
 mod continuous;
 mod neighbourhood;
 
+pub use neighbourhood::Neighbourhoods;
+
 /// Flocks at least this large have their control laws (and their
 /// neighbourhoods) evaluated on all cores.
 pub const PARALLEL_FROM: usize = 512;
@@ -43,50 +45,6 @@ pub enum NeighbourKind {
     /// The β-agent of robot j's body, a robot whose controller is lost and
     /// that the others see by range only, as an obstacle disc of radius r_b.
     LostRobot(u32),
-}
-
-/// Every robot's neighbourhood at one step, stored flat.
-#[derive(Debug, Clone, Default)]
-pub struct Neighbourhoods {
-    offsets: Vec<usize>,
-    bodies: Vec<Body>,
-    kinds: Vec<NeighbourKind>,
-}
-
-impl Neighbourhoods {
-    pub fn bodies(&self, i: usize) -> &[Body] {
-        &self.bodies[self.offsets[i]..self.offsets[i + 1]]
-    }
-    pub fn kinds(&self, i: usize) -> &[NeighbourKind] {
-        &self.kinds[self.offsets[i]..self.offsets[i + 1]]
-    }
-    /// How many of robot i's first neighbours are linked robots.
-    pub fn links(&self, i: usize) -> usize {
-        self.kinds(i)
-            .iter()
-            .take_while(|k| matches!(k, NeighbourKind::Robot(_)))
-            .count()
-    }
-    /// How many of robot i's last neighbours act by repulsion only: the
-    /// lost robots' β-agents, and the obstacles' too when `obstacles` is set.
-    pub fn repulsive(&self, i: usize, obstacles: bool) -> usize {
-        self.kinds(i)
-            .iter()
-            .rev()
-            .take_while(|k| match k {
-                NeighbourKind::LostRobot(_) => true,
-                NeighbourKind::Beta(_) => obstacles,
-                _ => false,
-            })
-            .count()
-    }
-    pub fn max_len(&self) -> usize {
-        self.offsets
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .max()
-            .unwrap_or(0)
-    }
 }
 
 /// What robot i's control law demanded at the current step, as its

@@ -2,36 +2,93 @@
 //! the leader, the obstacles' β-agents and the lost robots' β-agents.
 //!
 //! Without `[communication]` each robot's neighbourhood depends only on the
-//! world at t_k, so big flocks build them on every core, in chunks of robots
-//! appended in robot order: the same neighbourhoods, in the same order, as
-//! the serial loop. The channel (dropout, delay, noise) draws from its
+//! world at t_k, so big flocks build them on every core, a part of
+//! [`PART`] robots at a time: the same neighbourhoods, in the same order,
+//! as the serial loop. The channel (dropout, delay, noise) draws from its
 //! random stream robot by robot, so with it the loop stays serial.
 
-use super::{leader_in_range, lost_robot_beta, obstacles_at, NeighbourKind, Neighbourhoods};
+use super::{leader_in_range, lost_robot_beta, obstacles_at, NeighbourKind};
 use super::{World, PARALLEL_FROM};
 use flock::beta::Disc;
 use flock::body::Body;
 use flock::channel::Sender;
 use flock::grid::dist;
 
-/// Robots per chunk when the neighbourhoods are built in parallel.
-const CHUNK: usize = 512;
+/// Robots per part of [`Neighbourhoods`] (the unit of the parallel build).
+const PART: usize = 512;
 
-impl Neighbourhoods {
+/// Every robot's neighbourhood at one step, stored flat in parts of
+/// [`PART`] robots (robot i in part i / PART), each kept with its
+/// allocations from step to step.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Neighbourhoods {
+    parts: Vec<Part>,
+}
+
+/// The neighbourhoods of [`PART`] consecutive robots.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Part {
+    offsets: Vec<usize>,
+    bodies: Vec<Body>,
+    kinds: Vec<NeighbourKind>,
+}
+
+impl Part {
     fn reset(&mut self) {
         self.offsets.clear();
         self.bodies.clear();
         self.kinds.clear();
         self.offsets.push(0);
     }
+}
 
-    /// Appends `part`'s neighbourhoods after this one's.
-    fn append(&mut self, part: &Neighbourhoods) {
-        let base = self.bodies.len();
-        self.bodies.extend_from_slice(&part.bodies);
-        self.kinds.extend_from_slice(&part.kinds);
-        self.offsets
-            .extend(part.offsets[1..].iter().map(|&o| base + o));
+impl Neighbourhoods {
+    /// Robot i's part and its place in it.
+    fn at(&self, i: usize) -> (&Part, usize) {
+        (&self.parts[i / PART], i % PART)
+    }
+    pub fn bodies(&self, i: usize) -> &[Body] {
+        let (p, r) = self.at(i);
+        &p.bodies[p.offsets[r]..p.offsets[r + 1]]
+    }
+    pub fn kinds(&self, i: usize) -> &[NeighbourKind] {
+        let (p, r) = self.at(i);
+        &p.kinds[p.offsets[r]..p.offsets[r + 1]]
+    }
+    /// How many of robot i's first neighbours are linked robots.
+    pub fn links(&self, i: usize) -> usize {
+        self.kinds(i)
+            .iter()
+            .take_while(|k| matches!(k, NeighbourKind::Robot(_)))
+            .count()
+    }
+    /// How many of robot i's last neighbours act by repulsion only: the
+    /// lost robots' β-agents, and the obstacles' too when `obstacles` is set.
+    pub fn repulsive(&self, i: usize, obstacles: bool) -> usize {
+        self.kinds(i)
+            .iter()
+            .rev()
+            .take_while(|k| match k {
+                NeighbourKind::LostRobot(_) => true,
+                NeighbourKind::Beta(_) => obstacles,
+                _ => false,
+            })
+            .count()
+    }
+    pub fn max_len(&self) -> usize {
+        self.parts
+            .iter()
+            .flat_map(|p| p.offsets.windows(2).map(|w| w[1] - w[0]))
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// Empty parts for `n` robots.
+    fn reset(&mut self, n: usize) {
+        self.parts.resize_with(n.div_ceil(PART), Part::default);
+        for p in &mut self.parts {
+            p.reset();
+        }
     }
 }
 
@@ -39,51 +96,49 @@ impl World {
     pub(super) fn build_neighbourhoods(&mut self) {
         let mut nb = std::mem::take(&mut self.nb);
         let mut channel = self.channel.take();
-        nb.reset();
         let sc = &self.scenario;
         let n = self.robots.len();
+        nb.reset(n);
         let lost: Vec<usize> = (0..n)
             .filter(|&l| self.active[l] && self.as_obstacle[l])
             .collect();
         // every obstacle where it is at t_k, once per step
         let discs = obstacles_at(sc, sc.time(self.k));
         let k = self.k;
+        let mut truth = |_: usize, _: Sender, b: Body| Some(b);
         match channel.as_mut() {
             Some(c) => {
                 c.record(k, self.robots.iter().map(Body::of_robot), self.leader);
                 // what robot i receives of sender s, whose true body is `truth`
                 let mut receive = |i: usize, s: Sender, _truth: Body| c.receive(k, i as u32, s);
-                for i in 0..n {
-                    self.neighbourhood_of(i, &discs, &lost, &mut receive, &mut nb);
-                }
+                self.neighbourhoods_in_turn(&discs, &lost, &mut receive, &mut nb);
             }
             None if n >= PARALLEL_FROM => {
                 use rayon::prelude::*;
-                let parts: Vec<Neighbourhoods> = (0..n.div_ceil(CHUNK))
-                    .into_par_iter()
-                    .map(|c| {
-                        let mut part = Neighbourhoods::default();
-                        part.reset();
-                        for i in c * CHUNK..n.min((c + 1) * CHUNK) {
-                            let mut truth = |_: usize, _: Sender, b: Body| Some(b);
-                            self.neighbourhood_of(i, &discs, &lost, &mut truth, &mut part);
-                        }
-                        part
-                    })
-                    .collect();
-                for p in &parts {
-                    nb.append(p);
-                }
+                nb.parts.par_iter_mut().enumerate().for_each(|(c, part)| {
+                    let mut truth = |_: usize, _: Sender, b: Body| Some(b);
+                    for i in c * PART..n.min((c + 1) * PART) {
+                        self.neighbourhood_of(i, &discs, &lost, &mut truth, part);
+                    }
+                });
             }
-            None => {
-                let mut truth = |_: usize, _: Sender, b: Body| Some(b);
-                for i in 0..n {
-                    self.neighbourhood_of(i, &discs, &lost, &mut truth, &mut nb);
-                }
-            }
+            None => self.neighbourhoods_in_turn(&discs, &lost, &mut truth, &mut nb),
         }
         self.nb = nb;
         self.channel = channel;
+    }
+
+    /// Every robot's neighbourhood into `nb` (reset), robot after robot.
+    fn neighbourhoods_in_turn(
+        &self,
+        discs: &[Disc],
+        lost: &[usize],
+        receive: &mut impl FnMut(usize, Sender, Body) -> Option<Body>,
+        nb: &mut Neighbourhoods,
+    ) {
+        for i in 0..self.robots.len() {
+            self.neighbourhood_of(i, discs, lost, receive, &mut nb.parts[i / PART]);
+        }
     }
 
     /// Appends robot i's neighbourhood to `nb` (empty for a robot out of
@@ -95,7 +150,7 @@ impl World {
         discs: &[Disc],
         lost: &[usize],
         receive: &mut impl FnMut(usize, Sender, Body) -> Option<Body>,
-        nb: &mut Neighbourhoods,
+        nb: &mut Part,
     ) {
         let sc = &self.scenario;
         if self.active[i] && !self.as_obstacle[i] {
@@ -172,15 +227,12 @@ mod tests {
         let discs = obstacles_at(&w.scenario, w.scenario.time(w.k));
         let lost = [5, 600, 1100];
         let mut serial = Neighbourhoods::default();
-        serial.reset();
-        for i in 0..w.n() {
-            let mut truth = |_: usize, _: Sender, b: Body| Some(b);
-            w.neighbourhood_of(i, &discs, &lost, &mut truth, &mut serial);
-        }
+        serial.reset(w.n());
+        let mut truth = |_: usize, _: Sender, b: Body| Some(b);
+        w.neighbourhoods_in_turn(&discs, &lost, &mut truth, &mut serial);
+        assert_eq!(w.neighbourhoods(), &serial);
         let nb = w.neighbourhoods();
-        assert_eq!(nb.offsets, serial.offsets);
-        assert_eq!(nb.bodies, serial.bodies);
-        assert_eq!(nb.kinds, serial.kinds);
+        let kinds: Vec<NeighbourKind> = (0..w.n()).flat_map(|i| nb.kinds(i).to_vec()).collect();
         // every kind of neighbour is there
         for kind in [
             |k: &NeighbourKind| matches!(k, NeighbourKind::Robot(_)),
@@ -188,7 +240,7 @@ mod tests {
             |k: &NeighbourKind| matches!(k, NeighbourKind::Beta(_)),
             |k: &NeighbourKind| matches!(k, NeighbourKind::LostRobot(_)),
         ] {
-            assert!(nb.kinds.iter().any(kind));
+            assert!(kinds.iter().any(kind));
         }
     }
 }

@@ -209,9 +209,9 @@ impl World {
     /// Step 1: update the links at t_k and build every neighbourhood.
     /// `pair` sees every robot pair closer than R_s (for the metrics).
     ///
-    /// The headings' sin/cos and the links are independent: a big flock
-    /// computes them side by side (each as in one thread: the same bits,
-    /// `pair` called in the same order).
+    /// The headings' sin/cos and the links (then the neighbourhoods) are
+    /// independent: a big flock computes them side by side (each as in one
+    /// thread: the same bits, `pair` called in the same order).
     pub fn sense(&mut self, pair: impl FnMut(usize, usize, f64) + Send) {
         for (p, r) in self.points.iter_mut().zip(&self.robots) {
             *p = r.p();
@@ -230,19 +230,38 @@ impl World {
             links,
             sensed,
             initial_edges,
+            nb,
+            channel,
+            k,
+            leader,
             ..
         } = self;
+        let robots = &*robots;
         // the first sensing (t = 0) also finds G(0)
         let initial = (!std::mem::replace(sensed, true)).then_some(initial_edges);
-        let sense_links =
-            || sense_links(scenario, points, active, as_obstacle, links, initial, pair);
+        let links_and_neighbourhoods = || {
+            sense_links(scenario, points, active, as_obstacle, links, initial, pair);
+            let sensed = neighbourhood::Sensed {
+                sc: scenario,
+                k: *k,
+                robots,
+                active,
+                as_obstacle,
+                links,
+                leader: *leader,
+            };
+            sensed.build(nb, channel.as_mut());
+        };
+        // one parallel region of the step (a wake-up of the pool, not two)
         if big {
-            rayon::join(|| sense_headings(robots, headings, true), sense_links);
+            rayon::join(
+                || sense_headings(robots, headings, true),
+                links_and_neighbourhoods,
+            );
         } else {
             sense_headings(robots, headings, false);
-            sense_links();
+            links_and_neighbourhoods();
         }
-        self.build_neighbourhoods();
     }
 
     /// (sin θ_i, cos θ_i) of robot i's present heading: the one computed

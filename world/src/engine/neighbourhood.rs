@@ -11,8 +11,11 @@ use super::{leader_in_range, lost_robot_beta, obstacles_at, NeighbourKind};
 use super::{World, PARALLEL_FROM};
 use flock::beta::Disc;
 use flock::body::Body;
-use flock::channel::Sender;
+use flock::channel::{Channel, Sender};
 use flock::grid::dist;
+use flock::links::Links;
+use flock::model::RobotState;
+use flock::scenario::Scenario;
 
 /// Robots per part of [`Neighbourhoods`] (the unit of the parallel build).
 const PART: usize = 512;
@@ -92,26 +95,53 @@ impl Neighbourhoods {
     }
 }
 
+/// What the neighbourhoods are built from: the world at t_k, its links
+/// updated.
+pub(super) struct Sensed<'a> {
+    pub sc: &'a Scenario,
+    pub k: u64,
+    pub robots: &'a [RobotState],
+    pub active: &'a [bool],
+    pub as_obstacle: &'a [bool],
+    pub links: &'a Links,
+    pub leader: Option<Body>,
+}
+
 impl World {
-    pub(super) fn build_neighbourhoods(&mut self) {
-        let mut nb = std::mem::take(&mut self.nb);
-        let mut channel = self.channel.take();
-        let sc = &self.scenario;
+    /// The world at t_k as the neighbourhoods see it.
+    #[cfg(test)]
+    fn sensed(&self) -> Sensed<'_> {
+        Sensed {
+            sc: &self.scenario,
+            k: self.k,
+            robots: &self.robots,
+            active: &self.active,
+            as_obstacle: &self.as_obstacle,
+            links: &self.links,
+            leader: self.leader,
+        }
+    }
+}
+
+impl Sensed<'_> {
+    /// Every robot's neighbourhood into `nb`, each neighbour through the
+    /// `[communication]` channel when there is one.
+    pub(super) fn build(&self, nb: &mut Neighbourhoods, channel: Option<&mut Channel>) {
+        let (sc, k) = (self.sc, self.k);
         let n = self.robots.len();
         nb.reset(n);
         let lost: Vec<usize> = (0..n)
             .filter(|&l| self.active[l] && self.as_obstacle[l])
             .collect();
         // every obstacle where it is at t_k, once per step
-        let discs = obstacles_at(sc, sc.time(self.k));
-        let k = self.k;
+        let discs = obstacles_at(sc, sc.time(k));
         let mut truth = |_: usize, _: Sender, b: Body| Some(b);
-        match channel.as_mut() {
+        match channel {
             Some(c) => {
                 c.record(k, self.robots.iter().map(Body::of_robot), self.leader);
                 // what robot i receives of sender s, whose true body is `truth`
                 let mut receive = |i: usize, s: Sender, _truth: Body| c.receive(k, i as u32, s);
-                self.neighbourhoods_in_turn(&discs, &lost, &mut receive, &mut nb);
+                self.in_turn(&discs, &lost, &mut receive, nb);
             }
             None if n >= PARALLEL_FROM => {
                 use rayon::prelude::*;
@@ -122,14 +152,12 @@ impl World {
                     }
                 });
             }
-            None => self.neighbourhoods_in_turn(&discs, &lost, &mut truth, &mut nb),
+            None => self.in_turn(&discs, &lost, &mut truth, nb),
         }
-        self.nb = nb;
-        self.channel = channel;
     }
 
     /// Every robot's neighbourhood into `nb` (reset), robot after robot.
-    fn neighbourhoods_in_turn(
+    fn in_turn(
         &self,
         discs: &[Disc],
         lost: &[usize],
@@ -152,7 +180,7 @@ impl World {
         receive: &mut impl FnMut(usize, Sender, Body) -> Option<Body>,
         nb: &mut Part,
     ) {
-        let sc = &self.scenario;
+        let sc = self.sc;
         if self.active[i] && !self.as_obstacle[i] {
             let me = &self.robots[i];
             // order: linked robots by index, the leader, the β-agents;
@@ -229,7 +257,7 @@ mod tests {
         let mut serial = Neighbourhoods::default();
         serial.reset(w.n());
         let mut truth = |_: usize, _: Sender, b: Body| Some(b);
-        w.neighbourhoods_in_turn(&discs, &lost, &mut truth, &mut serial);
+        w.sensed().in_turn(&discs, &lost, &mut truth, &mut serial);
         assert_eq!(w.neighbourhoods(), &serial);
         let nb = w.neighbourhoods();
         let kinds: Vec<NeighbourKind> = (0..w.n()).flat_map(|i| nb.kinds(i).to_vec()).collect();

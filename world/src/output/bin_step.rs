@@ -4,13 +4,16 @@
 //! first collecting the rows into a vector and without one `write` call
 //! per field. A test checks the bytes against bincode's own.
 //!
-//! Big flocks encode their rows on every core, in chunks whose bytes are
-//! appended in robot order: the same bytes either way.
-
-use crate::engine::PARALLEL_FROM;
+//! Very big flocks encode their rows on every core, in chunks whose bytes
+//! are appended in robot order: the same bytes either way. (Below
+//! [`PARALLEL_ROWS`] the rows are encoded faster than the pool is woken and
+//! the chunks copied.)
 
 /// Robots per chunk when the rows are encoded in parallel.
 const CHUNK: usize = 1024;
+
+/// Steps of at least this many rows are encoded in parallel.
+const PARALLEL_ROWS: usize = 16 * CHUNK;
 
 /// Bytes of one row: the id as a varint, then 7 f64.
 const ROW_MAX: usize = 5 + 7 * 8;
@@ -50,7 +53,7 @@ pub(crate) fn encode(
 ) {
     varint(out, k);
     varint(out, robots.len() as u64);
-    if robots.len() < PARALLEL_FROM {
+    if robots.len() < PARALLEL_ROWS {
         out.reserve(robots.len() * ROW_MAX);
         for &i in robots {
             row(out, row_of(i));
@@ -114,7 +117,7 @@ mod tests {
 
     #[test]
     fn a_big_flocks_parallel_encoding_is_the_same_bytes() {
-        let rows: Vec<(u32, [f64; 7])> = (0..3 * CHUNK as u32 + 17)
+        let rows: Vec<(u32, [f64; 7])> = (0..PARALLEL_ROWS as u32 + 17)
             .map(|i| {
                 (
                     i * 37,

@@ -412,3 +412,54 @@ fn a_remote_bridge_that_cannot_reach_the_world_says_so() {
     assert!(err.contains("connect/endpoints"), "{err}");
     assert_clean(&run);
 }
+
+#[test]
+fn a_second_world_side_bridge_of_a_run_is_refused() {
+    let run = unique_run("twobridges");
+    let mut procs = Procs::default();
+    // the first waits for its world (there is none): it holds the run
+    procs.spawn(
+        "first",
+        Command::new(&bins().bridge).args([
+            "world",
+            "--run",
+            &run,
+            "--quiet",
+            "--wait",
+            "30",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ]),
+    );
+    let mut second = || {
+        Command::new(&bins().bridge)
+            .args([
+                "world",
+                "--run",
+                &run,
+                "--wait",
+                "1",
+                "--listen",
+                "tcp/127.0.0.1:0",
+            ])
+            .output()
+            .expect("bridge runs")
+    };
+    // (the first may still be starting: its lock comes with its session)
+    let refused = wait_until(Duration::from_secs(20), || {
+        let out = second();
+        out.status.code() == Some(flock_transport::exit::BAD_INPUT)
+            && String::from_utf8_lossy(&out.stderr).contains("already running on this host")
+    });
+    assert!(refused, "a second bridge of run {run} was not refused");
+    procs.kill("first", libc::SIGTERM);
+    assert!(
+        procs.wait("first", Duration::from_secs(10)).is_some(),
+        "SIGTERM ends a bridge"
+    );
+    // gone: the run is free for a bridge again (it waits for its world, 1 s)
+    let out = second();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no world of run"), "{err}");
+    assert_clean(&run);
+}

@@ -57,6 +57,7 @@ impl BridgeError {
     pub fn exit_code(&self) -> i32 {
         use flock_transport::exit;
         match self {
+            BridgeError::Ipc(IpcError::Interrupted) => exit::OK,
             BridgeError::Ipc(e) => exit::code_of(e),
             BridgeError::Session(_) | BridgeError::Refused(_) => exit::BAD_INPUT,
             BridgeError::Unreachable(_) => exit::UNREACHABLE,

@@ -60,6 +60,10 @@ fn main() {
     };
     let code = match run(is_world, c, tag) {
         Ok(()) => exit::OK,
+        Err(e) if e.exit_code() == exit::OK => {
+            eprintln!("{tag}: stopped by a signal");
+            exit::OK
+        }
         Err(e) => {
             eprintln!("{tag}: {e}");
             e.exit_code()

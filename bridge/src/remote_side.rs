@@ -101,7 +101,7 @@ impl RemoteSide {
         );
         registry::claim(&rec).map_err(|e| match e {
             flock_transport::IpcError::Refused(m) => BridgeError::Refused(format!(
-                "{m} (this host runs the world itself: the remote bridge belongs on another host)"
+                "{m} (the run's world, or another remote bridge of it, runs on this host: one remote bridge per host, none on the world's host)"
             )),
             e => e.into(),
         })?;

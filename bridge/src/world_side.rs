@@ -94,7 +94,32 @@ pub struct WorldSide {
     /// The leader, when it is on another host.
     leader: Option<leader::LeaderClaim>,
     leader_request_pub: Option<zenoh::pubsub::Publisher<'static>>,
+    /// Held: one world-side bridge per run and host ([`one_per_run`]).
+    _only: std::os::unix::net::UnixListener,
     log: Log,
+}
+
+/// An abstract socket named after the run, bound while this bridge lives:
+/// a second `bridge world` of the same run on this host is refused (it
+/// would fight the first for every robot). The kernel lets it go when the
+/// process ends, however it ends; no file is left.
+fn one_per_run(run: &RunName) -> Result<std::os::unix::net::UnixListener, BridgeError> {
+    use std::os::linux::net::SocketAddrExt;
+    let name = format!("flocksim-bridge-world/{run}");
+    let addr = std::os::unix::net::SocketAddr::from_abstract_name(name.as_bytes())
+        .map_err(BridgeError::os("naming the bridge's lock"))?;
+    std::os::unix::net::UnixListener::bind_addr(&addr).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AddrInUse {
+            BridgeError::Refused(format!(
+                "a world-side bridge of run `{run}` is already running on this host; stop it first"
+            ))
+        } else {
+            BridgeError::Os {
+                what: "taking the bridge's lock",
+                source: e,
+            }
+        }
+    })
 }
 
 impl WorldSide {
@@ -106,6 +131,7 @@ impl WorldSide {
         wait: Duration,
         log: Log,
     ) -> Result<Self, BridgeError> {
+        let only = one_per_run(run)?;
         let world = registry::wait_for_world(run, wait, &signal::requested)?;
         Ok(Self {
             run: run.clone(),
@@ -116,6 +142,7 @@ impl WorldSide {
             refused: BTreeMap::new(),
             leader: None,
             leader_request_pub: None,
+            _only: only,
             log,
         })
     }

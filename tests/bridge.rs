@@ -431,7 +431,7 @@ fn a_second_world_side_bridge_of_a_run_is_refused() {
             "tcp/127.0.0.1:0",
         ]),
     );
-    let mut second = || {
+    let second = || {
         Command::new(&bins().bridge)
             .args([
                 "world",

@@ -94,6 +94,8 @@ pub struct WorldSide {
     /// The leader, when it is on another host.
     leader: Option<leader::LeaderClaim>,
     leader_request_pub: Option<zenoh::pubsub::Publisher<'static>>,
+    /// How long a robot's services may take to appear (the --wait).
+    patience: Duration,
     /// Held: one world-side bridge per run and host ([`one_per_run`]).
     _only: std::os::unix::net::UnixListener,
     log: Log,
@@ -142,6 +144,7 @@ impl WorldSide {
             refused: BTreeMap::new(),
             leader: None,
             leader_request_pub: None,
+            patience: wait,
             _only: only,
             log,
         })
@@ -365,7 +368,10 @@ impl WorldSide {
             return Ok(());
         }
         let stop = || signal::requested();
-        match AgentPorts::open(&self.run, self.world.pid, id, Duration::from_secs(2), &stop) {
+        // the world registers its run before it creates the services: at
+        // its start-up (nothing to relay yet) they may take a while; later
+        // they are there at once
+        match AgentPorts::open(&self.run, self.world.pid, id, self.patience, &stop) {
             Ok(ports) => {
                 let nbhd_pub = self
                     .session

@@ -74,7 +74,7 @@ impl WorldSide {
             return Ok(());
         }
         let stop = || signal::requested();
-        match LeaderPorts::open(&self.run, self.world.pid, Duration::from_secs(2), &stop) {
+        match LeaderPorts::open(&self.run, self.world.pid, self.patience, &stop) {
             Ok(ports) => {
                 ports.send_hello()?;
                 ports.wait_wake(Duration::ZERO)?;

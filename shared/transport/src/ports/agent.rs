@@ -42,6 +42,7 @@ impl AgentPorts {
             node: &node,
             run,
             deadline: Instant::now() + wait,
+            wait,
             stop,
         };
         let nb_name = run.world_service(world_pid, &format!("nbhd/{id}"));

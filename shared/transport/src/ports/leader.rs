@@ -34,6 +34,7 @@ impl LeaderPorts {
             node: &node,
             run,
             deadline: Instant::now() + wait,
+            wait,
             stop,
         };
         let name = |s: &str| run.world_service(world_pid, s);

@@ -25,6 +25,7 @@ fn open_retry<T, E: std::fmt::Debug>(
     let Opener {
         run,
         deadline,
+        wait,
         stop,
         ..
     } = *at;
@@ -46,7 +47,7 @@ fn open_retry<T, E: std::fmt::Debug>(
                 }
                 Retry::Again => {
                     return Err(IpcError::Timeout {
-                        secs: 0.0,
+                        secs: wait.as_secs_f64(),
                         what: format!(
                             "no world of run `{run}` appeared ({name}: {e:?}); is the world running with --run {run}?"
                         ),
@@ -176,6 +177,8 @@ pub(super) struct Opener<'a> {
     pub node: &'a Node<ipc::Service>,
     pub run: &'a RunName,
     pub deadline: Instant,
+    /// The whole wait that `deadline` ends (for messages).
+    pub wait: Duration,
     pub stop: &'a dyn Fn() -> bool,
 }
 

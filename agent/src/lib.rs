@@ -142,6 +142,10 @@ impl Server for Agent<'_> {
         h.command == command::STOP
     }
 
+    fn spin_after(&self, (h, _): &Self::Request) -> Duration {
+        Duration::from_micros(h.spin_us.into())
+    }
+
     fn answer(&mut self, (h, t_receive_ns): Self::Request) -> Result<(), IpcError> {
         if let Some(t) = self.trace.as_mut() {
             let _ = write_trace(t, h.step, &self.neighbours);

@@ -92,6 +92,13 @@ pub struct RunArgs {
     /// trajectory does not depend on it.
     #[arg(long, value_enum, default_value_t = multiprocess::AgentSched::Auto)]
     agent_sched: multiprocess::AgentSched,
+    /// Lockstep: how long [µs] the world keeps looking for the agents'
+    /// answers, and each agent for its next neighbourhood, before sleeping
+    /// until woken (the CPU yielded between looks; a wake-up saved is tens
+    /// of µs here). Default: 100 in lockstep, 0 in realtime. The
+    /// trajectory does not depend on it.
+    #[arg(long, value_name = "MICROSECONDS", value_parser = clap::value_parser!(u32).range(0..=100_000))]
+    spin_us: Option<u32>,
     /// Test hook: SIGKILL the world between the first two files of its
     /// n-th group write (what a kill on a loaded machine can do).
     #[arg(long, hide = true, value_parser = clap::value_parser!(u64).range(1..))]
@@ -426,6 +433,10 @@ fn process_options(
         latency_dir: Some(a.out.clone()),
         answer_timeout: Duration::from_secs(1),
         batch_agents: a.agent_sched.batch(timing),
+        spin: a.spin_us.map_or_else(
+            || multiprocess::Options::default_spin(timing),
+            |us| Duration::from_micros(us.into()),
+        ),
         unresponsive_after: a
             .unresponsive_after
             .unwrap_or_else(|| multiprocess::Options::default_unresponsive_after(timing)),

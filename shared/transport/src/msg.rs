@@ -260,7 +260,11 @@ pub struct NeighbourhoodHeader {
     pub repulsive: u32,
     /// How many neighbours, at the start of the payload, are linked robots.
     pub links: u32,
-    pub _pad: u32,
+    /// How long the agent keeps looking for its next neighbourhood after
+    /// answering, before it sleeps until woken \[µs\] (0: it sleeps at
+    /// once). Looking is cheap (shared memory, the CPU yielded between
+    /// looks) and spares the wake-up; the world chooses it (lockstep).
+    pub spin_us: u32,
     pub law: WireLaw,
 }
 
@@ -417,7 +421,7 @@ mod tests {
             layout!(WireLaw; apf_kind, heading_wrap, navigation_degree_factor, lookahead_links, apf, gains, epsilon, params,
                 max_acceleration, max_degree, max_velocity, h, lookahead_margin),
             layout!(NeighbourhoodHeader; step, sender, robot, command, count, t_publish_ns, t, own,
-                leader_broadcast, has_leader_broadcast, repulsive, links, _pad, law),
+                leader_broadcast, has_leader_broadcast, repulsive, links, spin_us, law),
             layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns,
                 u_demanded, safeguarded, bridged, hops),
             layout!(BridgeHops; world_to_bridge, bridges_round_trip, bridge_to_agent, agent_to_bridge,
@@ -429,7 +433,7 @@ mod tests {
         let pinned = [
             "WireBody(40/8): p@0 theta@16 v@24 omega@32",
             "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 lookahead_links@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
-            "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 _pad@108 law@112",
+            "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 spin_us@108 law@112",
             "TorqueMsg(120/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 bridged@76 hops@80",
             "BridgeHops(40/8): world_to_bridge@0 bridges_round_trip@8 bridge_to_agent@16 agent_to_bridge@24 t_bridge_publish_ns@32",
             "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",

@@ -31,6 +31,11 @@ pub trait Server {
     fn answer(&mut self, req: Self::Request) -> Result<(), IpcError>;
     /// Called once when the world said stop (flush what is buffered).
     fn stopped(&mut self) {}
+    /// How long, after answering `req`, to keep looking for the next
+    /// request before sleeping until woken (what the world asks for).
+    fn spin_after(&self, _req: &Self::Request) -> Duration {
+        Duration::ZERO
+    }
 }
 
 /// Serves one world (of pid `world_pid`) until it says stop, is gone, or a
@@ -38,23 +43,51 @@ pub trait Server {
 pub fn serve<S: Server>(s: &mut S, run: &RunName, world_pid: u32) -> Result<Exit, IpcError> {
     s.hello()?;
     let mut watch = WorldWatch::new(run, world_pid);
+    let mut spin = Duration::ZERO;
     loop {
         if signal::requested() {
             return Ok(Exit::Signal);
         }
-        s.wait(POLL)?;
-        let Some(req) = s.newest()? else {
-            if watch.gone() {
-                return Ok(Exit::WorldGone);
+        let req = match look_for(s, spin)? {
+            Some(req) => req,
+            None => {
+                s.wait(POLL)?;
+                let Some(req) = s.newest()? else {
+                    if watch.gone() {
+                        return Ok(Exit::WorldGone);
+                    }
+                    continue;
+                };
+                req
             }
-            continue;
         };
         watch.heard();
         if s.is_stop(&req) {
             s.stopped();
             return Ok(Exit::Stopped);
         }
+        spin = s.spin_after(&req);
         s.answer(req)?;
+    }
+}
+
+/// The next request, looked for (not waited for) for up to `spin`, the CPU
+/// yielded between looks: in lockstep it comes within tens of µs, and a
+/// look is a read of shared memory where a sleep costs a wake-up. `None`
+/// when none came (or `spin` is zero): then the loop sleeps until woken.
+fn look_for<S: Server>(s: &mut S, spin: Duration) -> Result<Option<S::Request>, IpcError> {
+    if spin.is_zero() {
+        return Ok(None);
+    }
+    let end = std::time::Instant::now() + spin;
+    loop {
+        if let Some(req) = s.newest()? {
+            return Ok(Some(req));
+        }
+        if std::time::Instant::now() >= end {
+            return Ok(None);
+        }
+        std::thread::yield_now();
     }
 }
 
@@ -141,6 +174,65 @@ mod tests {
         assert_eq!(s.log, ["hello", "answer 3", "answer 4", "stopped"]);
         // the request after the stop was never taken
         assert_eq!(s.script, [Some(9)]);
+    }
+
+    /// A server whose requests come while it looks for them after an
+    /// answer (lockstep's spin).
+    struct Spinner {
+        looks: std::collections::VecDeque<Option<u32>>,
+        waits: usize,
+        answered: Vec<u32>,
+    }
+
+    impl Server for Spinner {
+        type Request = u32;
+        fn hello(&mut self) -> Result<(), IpcError> {
+            Ok(())
+        }
+        fn wait(&mut self, _: Duration) -> Result<(), IpcError> {
+            self.waits += 1;
+            Ok(())
+        }
+        fn newest(&mut self) -> Result<Option<u32>, IpcError> {
+            Ok(self.looks.pop_front().unwrap_or(Some(0)))
+        }
+        fn is_stop(&self, req: &u32) -> bool {
+            *req == 0
+        }
+        fn answer(&mut self, req: u32) -> Result<(), IpcError> {
+            self.answered.push(req);
+            Ok(())
+        }
+        fn spin_after(&self, req: &u32) -> Duration {
+            // the first answer asks for a spin, the second for none
+            if *req == 1 {
+                Duration::from_secs(5)
+            } else {
+                Duration::ZERO
+            }
+        }
+    }
+
+    #[test]
+    fn after_an_answer_the_next_request_is_looked_for_before_sleeping() {
+        let run = RunName::new("serve-loop-spin").unwrap();
+        let mut s = Spinner {
+            // request 1 after a wait; request 2 found on the third look;
+            // then nothing, then the stop after a wait
+            looks: [Some(1), None, None, Some(2), None, Some(0)]
+                .into_iter()
+                .collect(),
+            waits: 0,
+            answered: Vec::new(),
+        };
+        assert_eq!(
+            serve(&mut s, &run, std::process::id()).unwrap(),
+            Exit::Stopped
+        );
+        assert_eq!(s.answered, [1, 2]);
+        // a wait before 1, none before 2 (looked for), one before the stop
+        // (no spin asked after 2), then the stop taken
+        assert_eq!(s.waits, 3, "{}", s.waits);
     }
 
     #[test]

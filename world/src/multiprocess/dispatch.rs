@@ -33,7 +33,7 @@ impl MultiProcess {
             has_leader_broadcast: broadcast.is_some() as u32,
             repulsive: w.repulsive(i) as u32,
             links: w.neighbourhoods().links(i) as u32,
-            _pad: 0,
+            spin_us: self.opts.spin_us(),
             law: *self.laws.get(i).unwrap_or(&self.law),
         };
         self.ports.send_neighbourhood(a, header, bodies)?;

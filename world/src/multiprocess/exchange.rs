@@ -144,11 +144,33 @@ impl MultiProcess {
         if x.deadline.is_some_and(|d| now >= d) {
             return Ok(false);
         }
-        // ppoll, not a jiffy-counted timeout
-        self.ports
-            .wait_ready_until(x.wake_at(now), &mut |id| signalled.push(id))?;
+        let until = x.wake_at(now);
+        if x.deadline.is_none() && !self.opts.spin.is_zero() {
+            self.spin_for_ready(now, until, signalled)?;
+        }
+        if signalled.is_empty() {
+            // ppoll, not a jiffy-counted timeout
+            self.ports
+                .wait_ready_until(until, &mut |id| signalled.push(id))?;
+        }
         self.take_signalled(w, x, signalled, torques)?;
         Ok(true)
+    }
+
+    /// Lockstep: looks for ready events for up to the spin (never past
+    /// `until`), yielding the CPU between looks, before the wait sleeps:
+    /// an answer that comes within it spares the world a wake-up.
+    fn spin_for_ready(&self, now: u64, until: u64, signalled: &mut Vec<usize>) -> Result<()> {
+        let end = (now + self.opts.spin.as_nanos() as u64).min(until);
+        loop {
+            // a deadline already past: one look, no wait
+            self.ports
+                .wait_ready_until(0, &mut |id| signalled.push(id))?;
+            if !signalled.is_empty() || monotonic_ns() >= end {
+                return Ok(());
+            }
+            std::thread::yield_now();
+        }
     }
 
     /// Takes in the answers of the agents that signalled (of every pending

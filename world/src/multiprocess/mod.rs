@@ -102,7 +102,15 @@ pub struct Options {
     /// Put every agent process in the `SCHED_BATCH` scheduling class when
     /// its pid is first seen ([`AgentSched`] decides; lockstep by default).
     pub batch_agents: bool,
+    /// Lockstep: how long the world keeps looking for the answers before
+    /// it sleeps until woken, and the agents for their next neighbourhood
+    /// (the CPU yielded between looks); zero: each sleeps at once
+    /// ([`Options::default_spin`]).
+    pub spin: Duration,
 }
+
+/// The default spin of a lockstep run ([`Options::default_spin`]).
+pub const SPIN_LOCKSTEP: Duration = Duration::from_micros(100);
 
 /// The scheduling class of the agent processes (`world run --agent-sched`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -129,6 +137,21 @@ impl AgentSched {
 }
 
 impl Options {
+    /// The default spin ([`Options::spin`]): none in realtime (a spinning
+    /// agent takes the CPU from the others within their deadline); in
+    /// lockstep, SPIN_LOCKSTEP (BENCHMARKS.md, issue 17).
+    pub fn default_spin(timing: Timing) -> Duration {
+        match timing {
+            Timing::Realtime { .. } => Duration::ZERO,
+            Timing::Lockstep => SPIN_LOCKSTEP,
+        }
+    }
+
+    /// The spin in the agents' neighbourhood header \[µs\].
+    pub(super) fn spin_us(&self) -> u32 {
+        u32::try_from(self.spin.as_micros()).unwrap_or(u32::MAX)
+    }
+
     /// About 0.2 s of periods in realtime; one answer timeout in lockstep.
     pub fn default_unresponsive_after(timing: Timing) -> u64 {
         match timing {

@@ -33,6 +33,7 @@ fn options() -> Options {
         window: Window::new(None),
         unresponsive_after: K,
         batch_agents: false,
+        spin: Duration::ZERO,
     }
 }
 

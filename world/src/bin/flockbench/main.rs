@@ -72,6 +72,10 @@ enum Cmd {
             default_value = "normal,batch"
         )]
         agent_sched: Vec<world::multiprocess::AgentSched>,
+        /// The spins to compare [µs] (`world run --spin-us`), each with
+        /// every scheduling class.
+        #[arg(long, value_delimiter = ',', default_value = "0,100")]
+        spin_us: Vec<u32>,
     },
     /// Realtime multi-process: deadline-miss rate and round-trip p99.
     Realtime {
@@ -119,7 +123,8 @@ fn main() -> Result<()> {
             reps,
             window,
             agent_sched,
-        } => lockstep::lockstep(&n, steps, reps, window, &agent_sched),
+            spin_us,
+        } => lockstep::lockstep(&n, steps, reps, window, &agent_sched, &spin_us),
         Cmd::Realtime {
             n,
             seconds,

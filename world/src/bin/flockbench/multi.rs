@@ -24,6 +24,7 @@ pub fn multi_process(
     timing: Timing,
     window: Window,
     agent_sched: AgentSched,
+    spin: Duration,
     tag: &str,
 ) -> Result<MpResult> {
     let run = RunName::new(&format!("bench-{}-{tag}", std::process::id()))?;
@@ -31,7 +32,11 @@ pub fn multi_process(
     let agents = spawn_agents(&sc, &run)?;
     let dir = tmp(tag)?;
     let w = World::new(sc);
-    let mut ctl = MultiProcess::start(&w, options(&run, timing, window, agent_sched), &|| false)?;
+    let mut ctl = MultiProcess::start(
+        &w,
+        options(&run, timing, window, agent_sched, spin),
+        &|| false,
+    )?;
     let mut out = RunOutput::create(
         &dir,
         &w,
@@ -82,6 +87,7 @@ fn options(
     timing: Timing,
     window: Window,
     agent_sched: AgentSched,
+    spin: Duration,
 ) -> multiprocess::Options {
     multiprocess::Options {
         run: run.clone(),
@@ -95,6 +101,7 @@ fn options(
         answer_timeout: Duration::from_secs(1),
         unresponsive_after: 20,
         batch_agents: agent_sched.batch(timing),
+        spin,
         window,
     }
 }

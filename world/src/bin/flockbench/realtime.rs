@@ -38,6 +38,7 @@ pub fn realtime(ns: &[u32], seconds: f64, floor_seconds: f64, windows: &[Window]
                 },
                 win,
                 AgentSched::Auto,
+                Duration::ZERO,
                 &format!("rt{n}-{win}"),
             )?;
             let p = m

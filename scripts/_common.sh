@@ -4,11 +4,48 @@ PROFILE="${FLOCK_PROFILE:-release}"
 BIN="$ROOT/target/$PROFILE"
 
 need_bins() {
-    local flags=()
-    [ "$PROFILE" = release ] && flags=(--release)
     echo "$(basename "$0"): building the $PROFILE binaries (the first build takes about 2 minutes)…" >&2
-    (cd "$ROOT" && cargo build "${flags[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
+    build_bins flock-world flock-agent flock-leader
+}
+
+# check_profile: FLOCK_PROFILE is release or debug, or exit 2
+check_profile() {
+    case "$PROFILE" in
+        release|debug) ;;
+        *) echo "$(basename "$0"): FLOCK_PROFILE must be release or debug, not '$PROFILE'" >&2; exit 2 ;;
+    esac
+}
+
+# build_bins PACKAGE…: builds the binaries of those packages (e.g.
+# flock-world, flock-bridge) in $PROFILE; cargo shows its progress on
+# stderr and does nothing when they are up to date. Exits 1 on failure.
+build_bins() {
+    local flags=() p
+    [ "$PROFILE" = release ] && flags=(--release)
+    for p in "$@"; do flags+=(-p "$p"); done
+    (cd "$ROOT" && cargo build "${flags[@]}" --bins) || {
         echo "$(basename "$0"): build failed" >&2; exit 1; }
+}
+
+# expand_ids IDS: robot ids written as a range `a-b`, a comma list `a,b,c`
+# or a mix (`1-3,7`) → one line of ids, in order, each once; fails with a
+# message naming the bad part.
+expand_ids() {
+    local spec="$1" part a b i out=()
+    [ -n "$spec" ] || { echo "no robot ids given" >&2; return 1; }
+    IFS=, read -ra parts <<<"$spec"
+    for part in "${parts[@]}"; do
+        if [[ "$part" =~ ^([0-9]+)-([0-9]+)$ ]]; then
+            a=$((10#${BASH_REMATCH[1]})) b=$((10#${BASH_REMATCH[2]}))
+            [ "$a" -le "$b" ] || { echo "bad id range '$part' (its start is above its end)" >&2; return 1; }
+            for ((i = a; i <= b; i++)); do out+=("$i"); done
+        elif [[ "$part" =~ ^[0-9]+$ ]]; then
+            out+=("$((10#$part))")
+        else
+            echo "bad robot ids '$spec': '$part' is neither an id nor a range a-b" >&2; return 1
+        fi
+    done
+    printf '%s\n' "${out[@]}" | awk '!seen[$0]++' | paste -sd' '
 }
 
 # pick_run NAME-OR-EMPTY: prints the run to act on — among the runs this

@@ -3,25 +3,41 @@
 # one) and one agent process per robot; wait for the run to end; on Ctrl-C
 # stop everything it started. Leaves no process and no shared memory behind.
 #
-#   scripts/spawn.sh <scenario.toml> [--mode lockstep|realtime] --out <dir> [--run <name>] [-- <world options>]
+#   scripts/spawn.sh <scenario.toml> [--mode lockstep|realtime] --out <dir> [--run <name>]
+#                    [--bridge <endpoint> --remote <ids> | --emulate <ids>] [-- <world options>]
+#
+# --bridge tcp/ADDR:7447 --remote 6-10: the robots 6–10 get their agents on
+#   another host: this script starts `bridge world --listen tcp/ADDR:7447`
+#   instead of their agents, and prints the command to run on that host
+#   (scripts/remote.sh). Ids: a range a-b, a comma list, or a mix (1-3,7).
+# --emulate 6-10: the same, the other host emulated on this machine
+#   (scripts/emulate-host.sh; needs root), removed at the end.
 #
 # Environment: FLOCK_PROFILE=release (default) or debug selects the build.
 set -uo pipefail
+. "$(dirname "$0")/_common.sh"
 
 usage() {
-    sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'
     exit "${1:-2}"
 }
+bad() { echo "spawn.sh: $*" >&2; exit 2; }
 
-SCEN="" MODE="lockstep" OUT="" RUN="" EXTRA=()
+SCEN="" MODE="lockstep" OUT="" RUN="" EXTRA=() BRIDGE="" REMOTE="" EMULATE="" REMOTE_OPT=--remote
 while [ $# -gt 0 ]; do
     case "$1" in
-        --mode) MODE="${2:-}"; shift 2 ;;
+        --mode) MODE="${2:-}"; shift 2 || bad "--mode needs a value" ;;
         --mode=*) MODE="${1#*=}"; shift ;;
-        --out) OUT="${2:-}"; shift 2 ;;
+        --out) OUT="${2:-}"; shift 2 || bad "--out needs a value" ;;
         --out=*) OUT="${1#*=}"; shift ;;
-        --run) RUN="${2:-}"; shift 2 ;;
+        --run) RUN="${2:-}"; shift 2 || bad "--run needs a value" ;;
         --run=*) RUN="${1#*=}"; shift ;;
+        --bridge) BRIDGE="${2:-}"; shift 2 || bad "--bridge needs an endpoint, e.g. tcp/10.0.0.1:7447" ;;
+        --bridge=*) BRIDGE="${1#*=}"; shift ;;
+        --remote) REMOTE="${2:-}"; shift 2 || bad "--remote needs robot ids, e.g. 6-10" ;;
+        --remote=*) REMOTE="${1#*=}"; shift ;;
+        --emulate) EMULATE="${2:-}"; shift 2 || bad "--emulate needs robot ids, e.g. 6-10" ;;
+        --emulate=*) EMULATE="${1#*=}"; shift ;;
         -h|--help) usage 0 ;;
         --) shift; EXTRA=("$@"); break ;;
         -*) echo "spawn.sh: unknown option $1" >&2; usage ;;
@@ -32,28 +48,44 @@ done
 [ -n "$OUT" ] || { echo "spawn.sh: --out <dir> is required" >&2; usage; }
 [ -f "$SCEN" ] || { echo "spawn.sh: no such scenario file: $SCEN" >&2; exit 2; }
 case "$MODE" in lockstep|realtime) ;; *) echo "spawn.sh: --mode must be lockstep or realtime, not '$MODE'" >&2; exit 2 ;; esac
+# agents on another host: --bridge and --remote together, or --emulate alone
+if [ -n "$EMULATE" ]; then
+    [ -z "$BRIDGE" ] && [ -z "$REMOTE" ] || bad "--emulate chooses the bridge's endpoint and the remote ids itself: not with --bridge or --remote"
+    REMOTE="$EMULATE" REMOTE_OPT=--emulate
+    why="$("$ROOT/scripts/emulate-host.sh" check 2>&1)" ||
+        bad "--emulate: this machine cannot emulate a second host: $why (run as root, or use --bridge/--remote with a real second host)"
+elif [ -n "$REMOTE" ] && [ -z "$BRIDGE" ]; then
+    bad "--remote needs --bridge <endpoint> (where this host's bridge listens, e.g. tcp/10.0.0.1:7447), or use --emulate"
+elif [ -n "$BRIDGE" ] && [ -z "$REMOTE" ]; then
+    bad "--bridge needs --remote <ids> (the robots whose agents run on the other host)"
+fi
+if [ -n "$REMOTE" ]; then
+    REMOTE_IDS="$(expand_ids "$REMOTE" 2>&1)" || bad "$REMOTE_OPT: $REMOTE_IDS"
+fi
+check_profile
 
-ROOT="$(cd "$(dirname "$0")/.." && pwd)"
-PROFILE="${FLOCK_PROFILE:-release}"
-case "$PROFILE" in
-    release) BUILD_FLAGS=(--release) ;;
-    debug) BUILD_FLAGS=() ;;
-    *) echo "spawn.sh: FLOCK_PROFILE must be release or debug" >&2; exit 2 ;;
-esac
-BIN="$ROOT/target/$PROFILE"
 # cargo shows its progress on stderr (the first release build takes about
-# 2 minutes on two idle cores; later ones only rebuild what changed)
-if [ ! -x "$BIN/world" ] || [ ! -x "$BIN/agent" ] || [ ! -x "$BIN/leader" ]; then
+# 2 minutes on two idle cores; later ones only rebuild what changed); the
+# bridge (Zenoh: a bigger build) only when agents run on another host
+PKGS=(flock-world flock-agent flock-leader)
+[ -n "$REMOTE" ] && PKGS+=(flock-bridge)
+if [ ! -x "$BIN/world" ] || [ ! -x "$BIN/agent" ] || [ ! -x "$BIN/leader" ] || { [ -n "$REMOTE" ] && [ ! -x "$BIN/bridge" ]; }; then
     echo "spawn.sh: building the $PROFILE binaries (the first build takes about 2 minutes)…" >&2
 fi
-(cd "$ROOT" && cargo build "${BUILD_FLAGS[@]}" -p flock-world -p flock-agent -p flock-leader --bins) || {
-    echo "spawn.sh: build failed" >&2; exit 1; }
+build_bins "${PKGS[@]}"
 
 # what the scenario holds (this also validates it: a bad file stops here)
 IDS="$("$BIN/world" info "$SCEN" --ids)" || exit 2
 HAS_LEADER="$("$BIN/world" info "$SCEN" --has-leader)" || exit 2
 [ -n "$RUN" ] || RUN="$("$BIN/world" info "$SCEN" --run-name)"
 N=$(wc -w <<<"$IDS")
+LOCAL_IDS="$IDS"
+if [ -n "$REMOTE" ]; then
+    for id in $REMOTE_IDS; do
+        grep -qw -- "$id" <<<"$IDS" || bad "$REMOTE_OPT: robot $id is not in $SCEN (its ids: $IDS)"
+    done
+    LOCAL_IDS="$(for id in $IDS; do grep -qw -- "$id" <<<"$REMOTE_IDS" || echo "$id"; done | paste -sd' ')"
+fi
 
 WORLD_PID="" CHILD_PIDS=() STOPPING=0
 stop_children() {
@@ -73,12 +105,30 @@ stop_children() {
 }
 on_signal() {
     STOPPING=1
+    [ -n "$WORLD_PID" ] || { echo "spawn.sh: interrupted before the world started" >&2; exit 130; }
     echo "spawn.sh: stopping run '$RUN'" >&2
     [ -n "$WORLD_PID" ] && kill -INT "$WORLD_PID" 2>/dev/null
 }
 trap on_signal INT TERM
 
-echo "spawn.sh: run '$RUN' ($MODE): world, ${N} agents$([ "$HAS_LEADER" = yes ] && echo ", leader") → $OUT" >&2
+# the emulated second host: made now, removed whatever happens (the end of
+# the run, Ctrl-C, a failure), with everything that runs in it
+HOST=""
+if [ -n "$EMULATE" ]; then
+    HOST="s$(($$ % 10000000))"
+    trap '"$ROOT/scripts/emulate-host.sh" down "$HOST" 2>/dev/null' EXIT
+    addrs="$("$ROOT/scripts/emulate-host.sh" up "$HOST")" || { echo "spawn.sh: could not emulate a second host" >&2; exit 1; }
+    read -r HERE THERE <<<"$addrs"
+    BRIDGE="tcp/$HERE:7447"
+    echo "spawn.sh: emulated host '$HOST' at $THERE (this host: $HERE); robots $REMOTE_IDS run there" >&2
+fi
+
+NL=$(wc -w <<<"$LOCAL_IDS")
+if [ -n "$REMOTE" ]; then
+    echo "spawn.sh: run '$RUN' ($MODE): world, bridge on $BRIDGE, ${NL} agents here, $((N - NL)) on the other host$([ "$HAS_LEADER" = yes ] && echo ", leader") → $OUT" >&2
+else
+    echo "spawn.sh: run '$RUN' ($MODE): world, ${N} agents$([ "$HAS_LEADER" = yes ] && echo ", leader") → $OUT" >&2
+fi
 "$BIN/world" run "$SCEN" --mode "$MODE" --run "$RUN" --out "$OUT" "${EXTRA[@]}" &
 WORLD_PID=$!
 # Start the agents only once the world accepted the run: it claims the run
@@ -115,10 +165,31 @@ if [ "$HAS_LEADER" = yes ]; then
     "${DETACH[@]}" "$BIN/leader" --run "$RUN" --scenario "$SCEN" >"$LOGS/leader.log" 2>&1 &
     CHILD_PIDS+=($!); disown $!
 fi
-for id in $IDS; do
+for id in $LOCAL_IDS; do
     "${DETACH[@]}" "$BIN/agent" --run "$RUN" --id "$id" >"$LOGS/agent-$id.log" 2>&1 &
     CHILD_PIDS+=($!); disown $!
 done
+if [ -n "$REMOTE" ]; then
+    # this host's bridge stands in, on the world's services, for the robots
+    # whose agents say hello on the other host
+    "${DETACH[@]}" "$BIN/bridge" world --run "$RUN" --listen "$BRIDGE" >"$LOGS/bridge-world.log" 2>&1 &
+    CHILD_PIDS+=($!); disown $!
+    ids_arg="$(tr ' ' ',' <<<"$REMOTE_IDS")"
+    if [ -n "$HOST" ]; then
+        # its own registry (its own /tmp): not this host's FLOCK_RUNTIME_DIR
+        "${DETACH[@]}" env -u FLOCK_RUNTIME_DIR "$ROOT/scripts/emulate-host.sh" exec "$HOST" \
+            "$ROOT/scripts/remote.sh" --run "$RUN" --connect "$BRIDGE" --ids "$ids_arg" --no-build \
+            >"$LOGS/remote.log" 2>&1 &
+        CHILD_PIDS+=($!); disown $!
+    else
+        connect="$BRIDGE"
+        [[ "$connect" =~ ^([a-z]+)/(0\.0\.0\.0|\[::\]):([0-9]+)$ ]] &&
+            connect="${BASH_REMATCH[1]}/<this host's address>:${BASH_REMATCH[3]}"
+        prof=""; [ "$PROFILE" = release ] || prof="FLOCK_PROFILE=$PROFILE "
+        echo "spawn.sh: now, on the other host (same sources; the world waits for the agents for its --startup-timeout, 60 s by default):" >&2
+        echo "  ${prof}scripts/remote.sh --run $RUN --connect $connect --ids $ids_arg" >&2
+    fi
+fi
 
 # wait for the world (a trapped signal interrupts `wait`: wait again)
 rc=0

@@ -1,6 +1,7 @@
 //! The scripts as a user runs them: `spawn.sh` into a folder the world
 //! refuses, `kill-agent.sh` and `chaos.sh` choosing among the flocks on the
-//! machine. Each test has a run registry of its own (`FLOCK_RUNTIME_DIR`),
+//! machine, `spawn.sh --emulate` placing agents on an emulated second host.
+//! Each test has a run registry of its own (`FLOCK_RUNTIME_DIR`),
 //! so that flocks of other tests running meanwhile are not seen.
 
 use flock_tests::*;
@@ -302,5 +303,169 @@ fn assert_clean_in(run: &str, runtime: &Path) {
     assert!(
         !runtime.join(run).join("world.json").exists(),
         "run {run} left its registry entry"
+    );
+}
+
+/// The names of the network namespaces (`ip netns list`) and of the links
+/// (`ip -o link`) of this machine that start with `prefix`.
+fn netns_and_links(prefix: &str) -> Vec<String> {
+    let mut names = Vec::new();
+    if let Ok(o) = Command::new("ip").args(["netns", "list"]).output() {
+        names.extend(
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .filter_map(|l| l.split_whitespace().next())
+                .filter(|n| n.starts_with(&format!("flk-{prefix}")))
+                .map(|n| format!("netns {n}")),
+        );
+    }
+    if let Ok(o) = Command::new("ip").args(["-o", "link"]).output() {
+        names.extend(
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .filter_map(|l| l.split(':').nth(1))
+                .map(|n| n.trim().split('@').next().unwrap_or("").to_string())
+                .filter(|n| n.starts_with(&format!("flk{prefix}")))
+                .map(|n| format!("link {n}")),
+        );
+    }
+    names.sort();
+    names
+}
+
+#[test]
+fn spawn_sh_emulate_runs_robots_6_to_10_on_a_second_host_and_leaves_nothing() {
+    // only to know whether this machine can emulate a host (it is removed at once)
+    let Some(probe) = flock_tests::hosts::EmulatedHost::up("spawn.sh --emulate") else {
+        return;
+    };
+    drop(probe);
+    let dir = TempDir::new("spawnemulate");
+    let runtime = dir.path().join("registry");
+    let run = unique_run("spawnemulate");
+    let scen = with_duration("thesis-ch7.toml", 3.0, dir.path());
+    let out = dir.path().join("out");
+    // spawn.sh names its hosts s<pid>: those there before are not this run's
+    let before = netns_and_links("s");
+    bins();
+    let o = run_bounded(
+        script("spawn.sh", &runtime)
+            .arg(&scen)
+            .args(["--mode", "lockstep", "--run", &run, "--out"])
+            .arg(&out)
+            .args(["--emulate", "6-10", "--", "--quiet"]),
+        dir.path(),
+        "spawn",
+        900,
+    );
+    let said = text(&o);
+    assert_eq!(o.status.code(), Some(0), "{said}");
+    let host = said
+        .split("emulated host '")
+        .nth(1)
+        .and_then(|s| s.split('\'').next())
+        .unwrap_or_else(|| panic!("spawn.sh did not name its host: {said}"))
+        .to_string();
+    let sum = summary(&out);
+    assert_eq!(sum["completed"], true, "{said}");
+    assert_eq!(sum["processes"]["timing"], "lockstep");
+    // robots 6–10 went through the bridges (their hops are in
+    // latency.json), 1–5 did not
+    let lat: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("latency.json")).unwrap()).unwrap();
+    for id in 1..=10u32 {
+        let hops = &lat["per_agent"][id.to_string()]["bridges_round_trip"]["count"];
+        if id >= 6 {
+            assert!(
+                hops.as_u64().is_some_and(|n| n > 0),
+                "robot {id} is remote, yet has no hop figures: {}",
+                lat["per_agent"]
+            );
+        } else {
+            assert!(hops.is_null(), "robot {id} is local, yet has hops: {hops}");
+        }
+    }
+    // the other host's processes wrote their log through spawn.sh
+    let remote_log = std::fs::read_to_string(out.join("logs/remote.log")).unwrap_or_default();
+    assert!(
+        remote_log.contains("remote.sh: the run is over"),
+        "{remote_log}"
+    );
+    // nothing is left: no process of the run (here or on the other host),
+    // no namespace, link or state of the emulated host, no shared memory
+    assert!(pgrep(&format!("--run {run} ")).is_empty(), "{said}");
+    let after: Vec<String> = netns_and_links("s")
+        .into_iter()
+        .filter(|n| !before.contains(n))
+        .collect();
+    assert!(after.is_empty(), "left behind: {after:?}");
+    assert!(
+        netns_and_links(&host).is_empty(),
+        "host {host}: {:?}",
+        netns_and_links(&host)
+    );
+    assert!(
+        !Path::new("/run/flocksim-hosts").join(&host).exists(),
+        "host {host} left its state"
+    );
+    assert_clean_in(&run, &runtime);
+}
+
+#[test]
+fn spawn_sh_refuses_remote_ids_it_cannot_place() {
+    let dir = TempDir::new("spawnremotebad");
+    let runtime = dir.path().join("registry");
+    let run = unique_run("spawnremotebad");
+    let scen = with_duration("thesis-ch7.toml", 2.0, dir.path());
+    let out = dir.path().join("out");
+    bins();
+    let cases: [(&[&str], &str); 4] = [
+        (
+            &["--bridge", "tcp/127.0.0.1:7447", "--remote", "6-11"],
+            "robot 11 is not in",
+        ),
+        (&["--remote", "6-10"], "--remote needs --bridge"),
+        (
+            &["--bridge", "tcp/127.0.0.1:7447", "--remote", "6-x"],
+            "'6-x' is neither an id nor a range",
+        ),
+        (
+            &["--bridge", "tcp/127.0.0.1:7447"],
+            "--bridge needs --remote",
+        ),
+    ];
+    for (i, (args, says)) in cases.iter().enumerate() {
+        let o = run_bounded(
+            script("spawn.sh", &runtime)
+                .arg(&scen)
+                .args(["--mode", "lockstep", "--run", &run, "--out"])
+                .arg(&out)
+                .args(*args),
+            dir.path(),
+            &format!("bad{i}"),
+            300,
+        );
+        let said = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {said}");
+        assert!(
+            said.contains(says),
+            "{args:?}: expected '{says}' in: {said}"
+        );
+        // nothing was started, nothing written
+        assert!(!out.exists(), "{args:?}: {said}");
+        assert!(pgrep(&format!("--run {run} ")).is_empty(), "{args:?}");
+    }
+    // remote.sh likewise
+    let o = run_bounded(
+        script("remote.sh", &runtime).args(["--run", &run, "--ids", "6-10"]),
+        dir.path(),
+        "remote-bad",
+        60,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("--connect <endpoint> is required"),
+        "{}",
+        text(&o)
     );
 }

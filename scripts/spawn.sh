@@ -18,7 +18,7 @@ set -uo pipefail
 . "$(dirname "$0")/_common.sh"
 
 usage() {
-    sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//'
     exit "${1:-2}"
 }
 bad() { echo "spawn.sh: $*" >&2; exit 2; }

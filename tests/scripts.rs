@@ -347,6 +347,7 @@ fn spawn_sh_emulate_runs_robots_6_to_10_on_a_second_host_and_leaves_nothing() {
     let out = dir.path().join("out");
     // spawn.sh names its hosts s<pid>: those there before are not this run's
     let before = netns_and_links("s");
+    let _guard = HostsGuard::new();
     bins();
     let o = run_bounded(
         script("spawn.sh", &runtime)
@@ -360,12 +361,7 @@ fn spawn_sh_emulate_runs_robots_6_to_10_on_a_second_host_and_leaves_nothing() {
     );
     let said = text(&o);
     assert_eq!(o.status.code(), Some(0), "{said}");
-    let host = said
-        .split("emulated host '")
-        .nth(1)
-        .and_then(|s| s.split('\'').next())
-        .unwrap_or_else(|| panic!("spawn.sh did not name its host: {said}"))
-        .to_string();
+    let host = host_named(&said);
     let sum = summary(&out);
     assert_eq!(sum["completed"], true, "{said}");
     assert_eq!(sum["processes"]["timing"], "lockstep");
@@ -399,15 +395,112 @@ fn spawn_sh_emulate_runs_robots_6_to_10_on_a_second_host_and_leaves_nothing() {
         .filter(|n| !before.contains(n))
         .collect();
     assert!(after.is_empty(), "left behind: {after:?}");
+    assert_host_gone(&host);
+    assert_clean_in(&run, &runtime);
+}
+
+/// On a failed test (a panic, after which the harness SIGKILLs spawn.sh
+/// and its trap cannot run): removes the emulated hosts spawn.sh made
+/// (named s<pid>) that were not there when the guard was made.
+struct HostsGuard(Vec<String>);
+
+impl HostsGuard {
+    fn hosts() -> Vec<String> {
+        std::fs::read_dir("/run/flocksim-hosts")
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with('s'))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+    fn new() -> Self {
+        HostsGuard(Self::hosts())
+    }
+}
+
+impl Drop for HostsGuard {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            for h in Self::hosts().into_iter().filter(|h| !self.0.contains(h)) {
+                let _ = Command::new(workspace().join("scripts/emulate-host.sh"))
+                    .args(["down", &h])
+                    .status();
+            }
+        }
+    }
+}
+
+/// The emulated host `spawn.sh` named on stderr ("emulated host 'NAME'").
+fn host_named(said: &str) -> String {
+    said.split("emulated host '")
+        .nth(1)
+        .and_then(|s| s.split('\'').next())
+        .unwrap_or_else(|| panic!("spawn.sh did not name its host: {said}"))
+        .to_string()
+}
+
+/// Nothing of emulated host `host` is left: no namespace, link or state.
+fn assert_host_gone(host: &str) {
     assert!(
-        netns_and_links(&host).is_empty(),
+        netns_and_links(host).is_empty(),
         "host {host}: {:?}",
-        netns_and_links(&host)
+        netns_and_links(host)
     );
     assert!(
-        !Path::new("/run/flocksim-hosts").join(&host).exists(),
+        !Path::new("/run/flocksim-hosts").join(host).exists(),
         "host {host} left its state"
     );
+}
+
+#[test]
+fn spawn_sh_emulate_stopped_with_ctrl_c_stops_both_hosts_and_removes_the_second() {
+    let Some(probe) = flock_tests::hosts::EmulatedHost::up("spawn.sh --emulate, Ctrl-C") else {
+        return;
+    };
+    drop(probe);
+    let dir = TempDir::new("spawnemuint");
+    let runtime = dir.path().join("registry");
+    let run = unique_run("spawnemuint");
+    let scen = with_duration("thesis-ch7.toml", 300.0, dir.path());
+    let out = dir.path().join("out");
+    let _guard = HostsGuard::new();
+    bins();
+    let err = dir.path().join("spawn.stderr");
+    let mut procs = Procs::default();
+    procs.spawn(
+        "spawn",
+        script("spawn.sh", &runtime)
+            .arg(&scen)
+            .args(["--mode", "lockstep", "--run", &run, "--out"])
+            .arg(&out)
+            .args(["--emulate", "7,9", "--", "--quiet"])
+            .stderr(std::fs::File::create(&err).unwrap()),
+    );
+    // under way, robots 7 and 9 on the other host (or spawn.sh ended: then
+    // say why at once instead of waiting out the bound)
+    let traj = out.join("trajectory.csv");
+    let mut ended = None;
+    wait_until(Duration::from_secs(600), || {
+        ended = procs.get("spawn").try_wait().ok().flatten();
+        ended.is_some() || std::fs::metadata(&traj).is_ok_and(|m| m.len() >= 20_000)
+    });
+    assert!(
+        ended.is_none() && std::fs::metadata(&traj).is_ok_and(|m| m.len() >= 20_000),
+        "the run did not get going (spawn.sh: {ended:?}): {}",
+        std::fs::read_to_string(&err).unwrap_or_default()
+    );
+    procs.kill("spawn", libc::SIGINT);
+    let st = procs
+        .wait("spawn", Duration::from_secs(60))
+        .expect("spawn.sh stops");
+    let said = std::fs::read_to_string(&err).unwrap();
+    assert_eq!(st.code(), Some(0), "{said}");
+    assert!(said.contains("spawn.sh: stopped"), "{said}");
+    assert_eq!(summary(&out)["completed"], false, "{said}");
+    assert!(pgrep(&format!("--run {run} ")).is_empty(), "{said}");
+    assert_host_gone(&host_named(&said));
     assert_clean_in(&run, &runtime);
 }
 

@@ -388,9 +388,14 @@ fn two_hundred_agents_in_lockstep() {
     for id in 1..=200u32 {
         procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&run, id));
     }
-    procs.spawn("world", &mut world_cmd(&scen, "lockstep", &run, &out));
+    // 200 processes open their ports at once: on a loaded machine (another
+    // flock of 200 beside it) that took over the usual 60 s of start-up
+    procs.spawn(
+        "world",
+        world_cmd(&scen, "lockstep", &run, &out).args(["--startup-timeout", "300"]),
+    );
     let st = procs
-        .wait("world", Duration::from_secs(600))
+        .wait("world", Duration::from_secs(900))
         .expect("the world finishes");
     assert!(st.success(), "world exit {st:?}");
     let stuck = procs.wait_all(Duration::from_secs(60));

@@ -16,47 +16,65 @@ static SERIAL: Mutex<()> = Mutex::new(());
 /// The world's bridge listens here (on the link's address of this host).
 const PORT: u16 = 7447;
 
-/// A flock split over two hosts: the world, its bridge, the leader and the
-/// agents of the robots not in `remote` here; a bridge and the agents of
-/// `remote` on `host` (with `--wait`, so that they outlive a bridge that
-/// dies and serve the next one).
-fn start_split(
-    procs: &mut Procs,
-    host: &EmulatedHost,
-    s: &Setup,
-    mode: &str,
-    remote: &[u32],
-    world_args: &[&str],
-) {
+/// Where the processes of a split flock run.
+struct Split<'a> {
+    /// The robots whose agents run on the second host.
+    remote: &'a [u32],
+    /// The leader process runs there too, with this scenario file (one the
+    /// second host can read: its /tmp is its own).
+    remote_leader: Option<&'a Path>,
+    /// Zenoh's modes of the world's bridge and of the remote one.
+    modes: [&'a str; 2],
+}
+
+const PEERS: [&str; 2] = ["peer", "peer"];
+
+/// A flock split over two hosts: the world, its bridge, (the leader) and
+/// the agents of the robots not remote here; a bridge, (the leader) and the
+/// remote agents on `host` (with `--wait`, so that they outlive a bridge
+/// that dies and serve the next one).
+fn start_split(procs: &mut Procs, host: &EmulatedHost, s: &Setup, mode: &str, split: Split) {
+    let remote = split.remote;
     let sc = flock_transport::load_scenario(&s.scen).expect("scenario");
-    procs.spawn(
-        "world",
-        world_cmd(&s.scen, mode, &s.run, &s.out).args(world_args),
-    );
-    procs.spawn(
-        "bridge-world",
-        Command::new(&bins().bridge).args([
-            "world",
-            "--run",
-            &s.run,
-            "--quiet",
-            "--listen",
-            &format!("tcp/{}:{PORT}", host.here),
-        ]),
-    );
-    if sc.leader.is_some() {
+    procs.spawn("world", &mut world_cmd(&s.scen, mode, &s.run, &s.out));
+    start_world_bridge(procs, host, &s.run, "bridge-world", split.modes[0]);
+    if sc.leader.is_some() && split.remote_leader.is_none() {
         procs.spawn("leader", &mut leader_cmd(&s.run, &s.scen));
     }
     for &id in sc.ids.iter().filter(|id| !remote.contains(id)) {
         procs.spawn(&format!("agent-{id}"), &mut agent_cmd(&s.run, id));
     }
-    start_remote_bridge(procs, host, &s.run, "bridge-remote");
+    start_remote_bridge(procs, host, &s.run, "bridge-remote", split.modes[1]);
     for &id in remote {
         start_remote_agent(procs, host, &s.run, id, &format!("remote-{id}"));
     }
+    if let Some(scen) = split.remote_leader.filter(|_| sc.leader.is_some()) {
+        procs.spawn(
+            "remote-leader",
+            host.command(&bins().leader)
+                .args(["--run", &s.run, "--wait-world", "60", "--scenario"])
+                .arg(scen),
+        );
+    }
 }
 
-fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str) {
+fn start_world_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str, mode: &str) {
+    procs.spawn(
+        label,
+        Command::new(&bins().bridge).args([
+            "world",
+            "--run",
+            run,
+            "--quiet",
+            "--mode",
+            mode,
+            "--listen",
+            &format!("tcp/{}:{PORT}", host.here),
+        ]),
+    );
+}
+
+fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label: &str, mode: &str) {
     procs.spawn(
         label,
         host.command(&bins().bridge).args([
@@ -64,6 +82,8 @@ fn start_remote_bridge(procs: &mut Procs, host: &EmulatedHost, run: &str, label:
             "--run",
             run,
             "--quiet",
+            "--mode",
+            mode,
             "--connect",
             &format!("tcp/{}:{PORT}", host.here),
         ]),
@@ -127,14 +147,22 @@ fn wait_events(out: &Path, kind: &str, detail: &str, ids: &[u32], skip: usize, s
 }
 
 #[test]
-fn lockstep_ch7_with_half_the_agents_on_a_second_host_equals_in_process() {
+fn lockstep_ch7_with_half_the_agents_and_the_leader_on_a_second_host_equals_in_process() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let Some(host) = EmulatedHost::up("lockstep over the bridge") else {
         return;
     };
     let s = Setup::new("bridge-lockstep", "thesis-ch7.toml", 20.0);
     let mut procs = Procs::default();
-    start_split(&mut procs, &host, &s, "lockstep", &[6, 7, 8, 9, 10], &[]);
+    // half the agents and the leader on the second host (the shipped
+    // scenario is the 20 s one; the second host reads it from this disk)
+    let shipped = scenario("thesis-ch7.toml");
+    let split = Split {
+        remote: &[6, 7, 8, 9, 10],
+        remote_leader: Some(&shipped),
+        modes: PEERS,
+    };
+    start_split(&mut procs, &host, &s, "lockstep", split);
     let st = procs
         .wait("world", Duration::from_secs(600))
         .expect("the world finishes");
@@ -172,7 +200,7 @@ fn lockstep_ch7_with_half_the_agents_on_a_second_host_equals_in_process() {
 }
 
 #[test]
-fn realtime_ch6_over_the_bridge_completes_with_its_hops_in_the_latency_report() {
+fn realtime_ch6_over_a_zenoh_router_completes_with_its_hops_in_the_latency_report() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let Some(host) = EmulatedHost::up("realtime over the bridge") else {
         return;
@@ -180,7 +208,13 @@ fn realtime_ch6_over_the_bridge_completes_with_its_hops_in_the_latency_report() 
     let s = Setup::new("bridge-realtime", "thesis-ch6.toml", 5.0);
     let mut procs = Procs::default();
     let remote = [5, 6, 7, 8];
-    start_split(&mut procs, &host, &s, "realtime", &remote, &[]);
+    // Zenoh's router mode on the world's host, a client on the other
+    let split = Split {
+        remote: &remote,
+        remote_leader: None,
+        modes: ["router", "client"],
+    };
+    start_split(&mut procs, &host, &s, "realtime", split);
     let st = procs
         .wait("world", Duration::from_secs(180))
         .expect("the world finishes");
@@ -238,7 +272,12 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     let s = Setup::new("bridge-faults", "thesis-ch6.toml", 120.0);
     let mut procs = Procs::default();
     let remote = [6, 7, 8];
-    start_split(&mut procs, &host, &s, "realtime", &remote, &[]);
+    let split = Split {
+        remote: &remote,
+        remote_leader: None,
+        modes: PEERS,
+    };
+    start_split(&mut procs, &host, &s, "realtime", split);
     assert!(
         wait_for_bytes(
             &s.out.join("trajectory.csv"),
@@ -273,7 +312,7 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     );
     // … and a restarted one brings them back (their agents waited for it)
     let mark = events_so_far(&s.out).len();
-    start_remote_bridge(&mut procs, &host, &s.run, "bridge-remote-again");
+    start_remote_bridge(&mut procs, &host, &s.run, "bridge-remote-again", "peer");
     assert!(
         wait_events(&s.out, back, "", &remote, mark, 40),
         "the remote robots did not rejoin: {:?}",
@@ -295,6 +334,22 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
         "the link mended, the remote robots did not rejoin: {:?}",
         comings_and_goings(&s.out)
     );
+    // the world's own bridge killed: the world sees its pid gone, and a
+    // restarted one takes the remote robots back (their agents never knew)
+    let mark = events_so_far(&s.out).len();
+    procs.kill("bridge-world", libc::SIGKILL);
+    assert!(
+        wait_events(&s.out, lost, "controller gone", &remote, mark, 20),
+        "the remote robots were not lost with the world's bridge: {:?}",
+        comings_and_goings(&s.out)
+    );
+    let mark = events_so_far(&s.out).len();
+    start_world_bridge(&mut procs, &host, &s.run, "bridge-world-again", "peer");
+    assert!(
+        wait_events(&s.out, back, "", &remote, mark, 40),
+        "the remote robots did not rejoin through a new world bridge: {:?}",
+        comings_and_goings(&s.out)
+    );
     // the local robots were never lost
     let ev = comings_and_goings(&s.out);
     assert!(
@@ -311,4 +366,100 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     assert_whole_run(&s.out, robots);
     procs.wait_all(Duration::from_secs(20));
     assert_clean(&s.run);
+}
+
+#[test]
+fn a_remote_bridge_that_cannot_reach_the_world_says_so() {
+    // nothing listens on the discard port of this host: no namespace needed
+    let run = unique_run("unreachable");
+    let out = Command::new(&bins().bridge)
+        .args([
+            "remote",
+            "--run",
+            &run,
+            "--connect",
+            "tcp/127.0.0.1:9",
+            "--wait",
+            "1",
+        ])
+        .output()
+        .expect("bridge runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(flock_transport::exit::UNREACHABLE),
+        "{err}"
+    );
+    assert!(
+        err.contains(&format!("no bridge of run `{run}` answered")),
+        "{err}"
+    );
+    assert!(
+        err.contains("tcp/127.0.0.1:9"),
+        "names where it looked: {err}"
+    );
+    // a malformed endpoint is bad input, named
+    let out = Command::new(&bins().bridge)
+        .args(["remote", "--run", &run, "--connect", "nonsense"])
+        .output()
+        .expect("bridge runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(flock_transport::exit::BAD_INPUT),
+        "{err}"
+    );
+    assert!(err.contains("connect/endpoints"), "{err}");
+    assert_clean(&run);
+}
+
+#[test]
+fn a_second_world_side_bridge_of_a_run_is_refused() {
+    let run = unique_run("twobridges");
+    let mut procs = Procs::default();
+    // the first waits for its world (there is none): it holds the run
+    procs.spawn(
+        "first",
+        Command::new(&bins().bridge).args([
+            "world",
+            "--run",
+            &run,
+            "--quiet",
+            "--wait",
+            "30",
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ]),
+    );
+    let second = || {
+        Command::new(&bins().bridge)
+            .args([
+                "world",
+                "--run",
+                &run,
+                "--wait",
+                "1",
+                "--listen",
+                "tcp/127.0.0.1:0",
+            ])
+            .output()
+            .expect("bridge runs")
+    };
+    // (the first may still be starting: its lock comes with its session)
+    let refused = wait_until(Duration::from_secs(20), || {
+        let out = second();
+        out.status.code() == Some(flock_transport::exit::BAD_INPUT)
+            && String::from_utf8_lossy(&out.stderr).contains("already running on this host")
+    });
+    assert!(refused, "a second bridge of run {run} was not refused");
+    procs.kill("first", libc::SIGTERM);
+    assert!(
+        procs.wait("first", Duration::from_secs(10)).is_some(),
+        "SIGTERM ends a bridge"
+    );
+    // gone: the run is free for a bridge again (it waits for its world, 1 s)
+    let out = second();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("no world of run"), "{err}");
+    assert_clean(&run);
 }

@@ -16,7 +16,7 @@ use crate::keys;
 use crate::run_info::RunInfo;
 use crate::{BridgeError, Log};
 use flock::body::Body;
-use flock_transport::msg::{gone, monotonic_ns, TorqueMsg, HELLO_STEP};
+use flock_transport::msg::{gone, monotonic_ns, TorqueMsg, HELLO_STEP, LEADER_ID};
 use flock_transport::ports::WorldPorts;
 use flock_transport::registry::{self, pid_alive, WorldRecord};
 use flock_transport::wait::wait_readable;
@@ -26,9 +26,13 @@ use std::time::{Duration, Instant};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+mod leader;
+
 enum Inbound {
     /// A neighbourhood frame for robot `id`, taken at `t_ns`.
     Nbhd { id: u32, bytes: Vec<u8>, t_ns: u64 },
+    /// A request of the world to the leader.
+    LeaderRequest(Vec<u8>),
     /// The world's bridge is there (`true`) or its token went.
     WorldBridge(bool),
     /// The run is over.
@@ -48,6 +52,15 @@ struct Robot {
     last: Option<(u64, Outbound, u64, u64)>,
 }
 
+/// What this side holds of Zenoh while it serves.
+struct Keys {
+    /// Held: a subscriber listens as long as it lives.
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    torques: Vec<zenoh::pubsub::Publisher<'static>>,
+    /// The leader's states (when the run has a leader).
+    leader_state: Option<zenoh::pubsub::Publisher<'static>>,
+}
+
 /// How often the pids of the agents here are looked at.
 const PID_CHECK: Duration = Duration::from_millis(20);
 
@@ -58,6 +71,8 @@ pub struct RemoteSide {
     zid: String,
     ports: WorldPorts,
     robots: Vec<Robot>,
+    /// The leader process here, if it is here.
+    leader: Robot,
     inbox: Arc<Inbox<Inbound>>,
     log: Log,
 }
@@ -75,18 +90,18 @@ impl RemoteSide {
     ) -> Result<Self, BridgeError> {
         let info = ask_run_info(run, &session, wait, reach, &log)?;
         info.compatibility().map_err(BridgeError::Refused)?;
-        let ports = WorldPorts::create(run, &info.robots, false, info.robots.len().max(1))?;
+        let ports = WorldPorts::create(run, &info.robots, info.leader, info.robots.len().max(1))?;
         let rec = WorldRecord::with_path(
             run,
             info.robots.clone(),
-            false,
+            info.leader,
             &info.mode,
             &info.scenario,
             "",
         );
         registry::claim(&rec).map_err(|e| match e {
             flock_transport::IpcError::Refused(m) => BridgeError::Refused(format!(
-                "{m} (this host runs the world itself: the remote bridge belongs on another host)"
+                "{m} (the run's world, or another remote bridge of it, runs on this host: one remote bridge per host, none on the world's host)"
             )),
             e => e.into(),
         })?;
@@ -99,6 +114,7 @@ impl RemoteSide {
             zid,
             ports,
             robots,
+            leader: Robot::default(),
             inbox: Arc::new(Inbox::new().map_err(BridgeError::os("an eventfd"))?),
             log,
         })
@@ -112,18 +128,20 @@ impl RemoteSide {
         out
     }
 
-    fn serve_inner(&mut self) -> Result<(), BridgeError> {
+    /// The run's keys this side listens to, and its torque publishers (one
+    /// per robot, in the run's order).
+    fn open_keys(&self) -> Result<Keys, BridgeError> {
         let z = |what: &'static str| {
             move |e: zenoh::Error| BridgeError::Zenoh {
                 what,
                 detail: e.to_string(),
             }
         };
-        let run = self.run.clone();
+        let run = &self.run;
         let inbox = self.inbox.clone();
-        let _nbhds = self
+        let nbhds = self
             .session
-            .declare_subscriber(keys::nbhds(&run))
+            .declare_subscriber(keys::nbhds(run))
             .callback(move |s| {
                 let t_ns = monotonic_ns();
                 if let Some((id, None)) = keys::id_of(s.key_expr().as_str()) {
@@ -137,34 +155,52 @@ impl RemoteSide {
             .wait()
             .map_err(z("subscribing to the neighbourhoods"))?;
         let inbox = self.inbox.clone();
-        let _world = self
+        let world = self
             .session
             .liveliness()
-            .declare_subscriber(keys::world_bridge(&run))
+            .declare_subscriber(keys::world_bridge(run))
             .history(true)
             .callback(move |s| inbox.push(Inbound::WorldBridge(s.kind() == SampleKind::Put)))
             .wait()
             .map_err(z("watching the world's bridge"))?;
         let inbox = self.inbox.clone();
-        let _end = self
+        let end = self
             .session
-            .declare_subscriber(keys::end(&run))
+            .declare_subscriber(keys::end(run))
             .callback(move |_| inbox.push(Inbound::End))
             .wait()
             .map_err(z("watching for the end of the run"))?;
-        let torque_pubs = self
+        let torques = self
             .info
             .robots
             .iter()
             .map(|&id| {
                 self.session
-                    .declare_publisher(keys::torque(&run, id, &self.zid))
+                    .declare_publisher(keys::torque(run, id, &self.zid))
                     .congestion_control(zenoh::qos::CongestionControl::Block)
                     .express(true)
                     .wait()
                     .map_err(z("declaring a torque publisher"))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let mut subscribers = vec![nbhds, world, end];
+        let mut leader_state = None;
+        if self.info.leader {
+            let (sub, publisher) = self.leader_keys()?;
+            subscribers.push(sub);
+            leader_state = Some(publisher);
+        }
+        Ok(Keys {
+            _subscribers: subscribers,
+            torques,
+            leader_state,
+        })
+    }
+
+    fn serve_inner(&mut self) -> Result<(), BridgeError> {
+        let run = self.run.clone();
+        let keys = self.open_keys()?;
+        let torque_pubs = &keys.torques;
         (self.log)(&format!(
             "offering run `{}` ({} robots) on this host; start agents with `agent --run {} --id <i> --wait`",
             run,
@@ -187,6 +223,7 @@ impl RemoteSide {
                         Inbound::Nbhd { id, bytes, t_ns } => {
                             self.neighbourhood(id, &bytes, t_ns, &mut bodies)?
                         }
+                        Inbound::LeaderRequest(bytes) => self.leader_request(&bytes)?,
                         Inbound::WorldBridge(true) => (self.log)("the world's bridge is there"),
                         Inbound::WorldBridge(false) => (self.log)(
                             "the world's bridge is out of reach (gone, or the link lost); waiting for it",
@@ -206,12 +243,19 @@ impl RemoteSide {
                 for id in ids {
                     if let Some(a) = self.index(id as u32) {
                         self.upstream(a, &torque_pubs[a], &mut buf)?;
+                    } else if id == LEADER_ID as usize {
+                        if let Some(p) = &keys.leader_state {
+                            self.leader_upstream(p, &mut buf)?;
+                        }
                     }
                 }
             }
             if last_pids.elapsed() >= PID_CHECK {
                 last_pids = Instant::now();
-                self.check_pids(&torque_pubs, &mut buf);
+                self.check_pids(torque_pubs, &mut buf);
+                if let Some(p) = &keys.leader_state {
+                    self.check_leader_pid(p, &mut buf);
+                }
             }
             let fds = [self.inbox.fd(), self.ports.ready_fd()];
             ready = wait_readable(&fds, PID_CHECK.as_nanos() as u64)

@@ -166,9 +166,10 @@ run_flock() {
     track "$world"
     if [ "$first_remote" -le "$n" ]; then
         # the bridges once the world is registered and has had 2 s to make
-        # its services: `bridge world` gives a robot up for good when the
-        # world's services for it are not there within 2 s of its hello
-        # (world_side.rs, appeared), which happens under load at N = 100
+        # its services: before f96579a, `bridge world` gave a robot up for
+        # good when the world's services for it were not there within 2 s
+        # of its hello (1-2 of 100 robots under load); kept so that older
+        # bridges can be measured too
         local t=0
         while ! "$BIN/world" runs --run "$run" >/dev/null 2>&1 && kill -0 "$world" 2>/dev/null \
             && [ "$t" -lt 600 ]; do sleep 0.1; t=$((t + 1)); done

@@ -48,8 +48,8 @@ struct Robot {
     /// The token is a dead agent's (it was said gone in a frame).
     stale: bool,
     /// The neighbourhood it was last given: its step, the world side's
-    /// stamps, when this bridge took it and when it published it.
-    last: Option<(u64, Outbound, u64, u64)>,
+    /// stamps, and when it came out of Zenoh here.
+    last: Option<(u64, Outbound, u64)>,
 }
 
 /// What this side holds of Zenoh while it serves.
@@ -61,8 +61,10 @@ struct Keys {
     leader_state: Option<zenoh::pubsub::Publisher<'static>>,
 }
 
-/// How often the pids of the agents here are looked at.
-const PID_CHECK: Duration = Duration::from_millis(20);
+/// How often the pids of the agents here are looked at (each look reads
+/// /proc for every agent: at 20 ms it was most of an idle bridge's CPU
+/// with 100 agents, BENCHMARKS.md).
+const PID_CHECK: Duration = Duration::from_millis(100);
 
 pub struct RemoteSide {
     run: RunName,
@@ -283,9 +285,8 @@ impl RemoteSide {
         }
         match frame::decode_neighbourhood(bytes, bodies) {
             Ok((stamps, h)) => {
-                let t_pub = monotonic_ns();
                 self.ports.send_neighbourhood(a, h, bodies)?;
-                self.robots[a].last = Some((h.step, stamps, t_ns, t_pub));
+                self.robots[a].last = Some((h.step, stamps, t_ns));
             }
             Err(e) => (self.log)(&format!("robot {id}: a neighbourhood refused: {e}")),
         }
@@ -310,8 +311,8 @@ impl RemoteSide {
             }
             let r = &self.robots[a];
             let (echo, held_ns) = match r.last {
-                Some((step, echo, t_took, t_pub)) if step == m.step => {
-                    m.hops.bridge_to_agent = m.t_receive_ns.saturating_sub(t_pub);
+                Some((step, echo, t_took)) if step == m.step => {
+                    m.hops.bridge_to_agent = m.t_receive_ns.saturating_sub(t_took);
                     m.hops.agent_to_bridge = t_in.saturating_sub(m.t_publish_ns);
                     (echo, monotonic_ns().saturating_sub(t_took))
                 }

@@ -455,7 +455,7 @@ impl WorldSide {
         msg.pid = own_pid();
         if msg.step != HELLO_STEP {
             retime(&mut msg, echo, held_ns, t_ns);
-            msg.hops.t_bridge_publish_ns = monotonic_ns();
+            msg.hops.t_bridge_receive_ns = t_ns;
         }
         c.ports.send_torque(msg)?;
         Ok(())

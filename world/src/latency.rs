@@ -96,7 +96,7 @@ impl HopSegments {
         self.bridge_to_agent.record_ns(h.bridge_to_agent);
         self.agent_to_bridge.record_ns(h.agent_to_bridge);
         self.bridge_to_world
-            .record_ns(world_receive.saturating_sub(h.t_bridge_publish_ns));
+            .record_ns(world_receive.saturating_sub(h.t_bridge_receive_ns));
     }
     fn named(&self) -> [(&'static str, &Hist); 5] {
         [
@@ -452,7 +452,7 @@ mod tests {
             bridges_round_trip: 300_000,
             bridge_to_agent: 15_000,
             agent_to_bridge: 12_000,
-            t_bridge_publish_ns: 1_500_000,
+            t_bridge_receive_ns: 1_500_000,
         };
         let t = Timestamps {
             world_publish: 1_000_000,

@@ -95,8 +95,8 @@ pub struct RunArgs {
     /// Lockstep: how long [µs] the world keeps looking for the agents'
     /// answers, and each agent for its next neighbourhood, before sleeping
     /// until woken (the CPU yielded between looks; a wake-up saved is tens
-    /// of µs here). Default: 100 in lockstep, 0 in realtime. The
-    /// trajectory does not depend on it.
+    /// of µs here). Default: in lockstep 15 per agent, within 300 … 3,000;
+    /// 0 in realtime. The trajectory does not depend on it.
     #[arg(long, value_name = "MICROSECONDS", value_parser = clap::value_parser!(u32).range(0..=100_000))]
     spin_us: Option<u32>,
     /// Test hook: SIGKILL the world between the first two files of its
@@ -434,7 +434,7 @@ fn process_options(
         answer_timeout: Duration::from_secs(1),
         batch_agents: a.agent_sched.batch(timing),
         spin: a.spin_us.map_or_else(
-            || multiprocess::Options::default_spin(timing),
+            || multiprocess::Options::default_spin(timing, world.n()),
             |us| Duration::from_micros(us.into()),
         ),
         unresponsive_after: a

@@ -313,13 +313,16 @@ pub struct BridgeHops {
     /// from sending the neighbourhood to receiving the torque, less the
     /// time the remote bridge held them.
     pub bridges_round_trip: u64,
-    /// Remote bridge took the neighbourhood → the agent received it.
+    /// The neighbourhood came out of Zenoh at the remote bridge → the
+    /// agent received it (the bridge's hand-over from Zenoh's thread to its
+    /// own included).
     pub bridge_to_agent: u64,
     /// Agent published → the remote bridge took the torque.
     pub agent_to_bridge: u64,
-    /// The world-side bridge published the torque → the world received it
-    /// is `world receive − t_bridge_publish_ns` (the world's clock).
-    pub t_bridge_publish_ns: u64,
+    /// When the torque came out of Zenoh at the world-side bridge: the hop
+    /// to the world (that bridge's hand-over included) is `world receive −
+    /// t_bridge_receive_ns` (the world's clock).
+    pub t_bridge_receive_ns: u64,
 }
 
 /// Request to the leader process (world → leader).
@@ -425,7 +428,7 @@ mod tests {
             layout!(TorqueMsg; step, sender, pid, tau, t_world_publish_ns, t_receive_ns, t_publish_ns,
                 u_demanded, safeguarded, bridged, hops),
             layout!(BridgeHops; world_to_bridge, bridges_round_trip, bridge_to_agent, agent_to_bridge,
-                t_bridge_publish_ns),
+                t_bridge_receive_ns),
             layout!(LeaderRequest; step, sender, command, t, t_publish_ns),
             layout!(LeaderMsg; step, sender, pid, state, t_publish_ns),
             layout!(RefusalMsg; id, pid, reason, _pad, t_publish_ns),
@@ -435,7 +438,7 @@ mod tests {
             "WireLaw(200/8): apf_kind@0 heading_wrap@4 navigation_degree_factor@8 lookahead_links@12 apf@16 gains@48 epsilon@96 params@104 max_acceleration@152 max_degree@160 max_velocity@168 h@184 lookahead_margin@192",
             "NeighbourhoodHeader(312/8): step@0 sender@8 robot@12 command@16 count@20 t_publish_ns@24 t@32 own@40 leader_broadcast@80 has_leader_broadcast@96 repulsive@100 links@104 spin_us@108 law@112",
             "TorqueMsg(120/8): step@0 sender@8 pid@12 tau@16 t_world_publish_ns@32 t_receive_ns@40 t_publish_ns@48 u_demanded@56 safeguarded@72 bridged@76 hops@80",
-            "BridgeHops(40/8): world_to_bridge@0 bridges_round_trip@8 bridge_to_agent@16 agent_to_bridge@24 t_bridge_publish_ns@32",
+            "BridgeHops(40/8): world_to_bridge@0 bridges_round_trip@8 bridge_to_agent@16 agent_to_bridge@24 t_bridge_receive_ns@32",
             "LeaderRequest(32/8): step@0 sender@8 command@12 t@16 t_publish_ns@24",
             "LeaderMsg(64/8): step@0 sender@8 pid@12 state@16 t_publish_ns@56",
             "RefusalMsg(24/8): id@0 pid@4 reason@8 _pad@12 t_publish_ns@16",

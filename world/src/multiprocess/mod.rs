@@ -109,8 +109,11 @@ pub struct Options {
     pub spin: Duration,
 }
 
-/// The default spin of a lockstep run ([`Options::default_spin`]).
-pub const SPIN_LOCKSTEP: Duration = Duration::from_micros(100);
+/// The default spin of a lockstep run ([`Options::default_spin`]): per
+/// agent, and its bounds.
+const SPIN_PER_AGENT: Duration = Duration::from_micros(15);
+const SPIN_MIN: Duration = Duration::from_micros(300);
+const SPIN_MAX: Duration = Duration::from_micros(3000);
 
 /// The scheduling class of the agent processes (`world run --agent-sched`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -137,13 +140,16 @@ impl AgentSched {
 }
 
 impl Options {
-    /// The default spin ([`Options::spin`]): none in realtime (a spinning
-    /// agent takes the CPU from the others within their deadline); in
-    /// lockstep, SPIN_LOCKSTEP (BENCHMARKS.md, issue 17).
-    pub fn default_spin(timing: Timing) -> Duration {
+    /// The default spin ([`Options::spin`]) for `n` agents: none in
+    /// realtime (a spinning agent takes the CPU from the others within
+    /// their deadline); in lockstep about the time between an agent's
+    /// answer and its next neighbourhood, which grows with the flock:
+    /// 15 µs per agent, within 300 µs … 3 ms (the best of 0, 100, 300,
+    /// 1,000 and 3,000 µs measured at N = 10, 50 and 200, BENCHMARKS.md).
+    pub fn default_spin(timing: Timing, n: usize) -> Duration {
         match timing {
             Timing::Realtime { .. } => Duration::ZERO,
-            Timing::Lockstep => SPIN_LOCKSTEP,
+            Timing::Lockstep => (SPIN_PER_AGENT * n as u32).clamp(SPIN_MIN, SPIN_MAX),
         }
     }
 

@@ -346,3 +346,17 @@ fn agents_go_into_the_batch_class_once_per_process_only_when_the_run_says_so() {
     assert!(AgentSched::Batch.batch(realtime));
     assert!(!AgentSched::Normal.batch(Timing::Lockstep));
 }
+
+#[test]
+fn the_default_spin_grows_with_the_flock_in_lockstep_and_is_off_in_realtime() {
+    let us = |n| Options::default_spin(Timing::Lockstep, n).as_micros();
+    assert_eq!(
+        (us(1), us(10), us(50), us(200), us(10_000)),
+        (300, 300, 750, 3000, 3000)
+    );
+    let rt = Timing::Realtime {
+        period: Duration::from_millis(10),
+        margin: Duration::from_millis(1),
+    };
+    assert_eq!(Options::default_spin(rt, 50), Duration::ZERO);
+}

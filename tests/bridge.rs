@@ -391,12 +391,12 @@ fn a_remote_bridge_that_cannot_reach_the_world_says_so() {
         "{err}"
     );
     assert!(
-        err.contains(&format!("no bridge of run `{run}` answered")),
-        "{err}"
+        err.contains("cannot reach tcp/127.0.0.1:9 within 1 s"),
+        "names where it looked: {err}"
     );
     assert!(
-        err.contains("tcp/127.0.0.1:9"),
-        "names where it looked: {err}"
+        err.contains("bridge world --run"),
+        "says what to start: {err}"
     );
     // a malformed endpoint is bad input, named
     let out = Command::new(&bins().bridge)
@@ -446,12 +446,21 @@ fn a_second_world_side_bridge_of_a_run_is_refused() {
             .expect("bridge runs")
     };
     // (the first may still be starting: its lock comes with its session)
+    let mut last = String::new();
     let refused = wait_until(Duration::from_secs(20), || {
         let out = second();
+        last = format!(
+            "{:?}: {}",
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr)
+        );
         out.status.code() == Some(flock_transport::exit::BAD_INPUT)
-            && String::from_utf8_lossy(&out.stderr).contains("already running on this host")
+            && last.contains("already running on this host")
     });
-    assert!(refused, "a second bridge of run {run} was not refused");
+    assert!(
+        refused,
+        "a second bridge of run {run} was not refused: {last}"
+    );
     procs.kill("first", libc::SIGTERM);
     assert!(
         procs.wait("first", Duration::from_secs(10)).is_some(),

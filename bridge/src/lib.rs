@@ -59,6 +59,7 @@ impl BridgeError {
         match self {
             BridgeError::Ipc(IpcError::Interrupted) => exit::OK,
             BridgeError::Ipc(e) => exit::code_of(e),
+            BridgeError::Session(session::SessionError::Unreachable { .. }) => exit::UNREACHABLE,
             BridgeError::Session(_) | BridgeError::Refused(_) => exit::BAD_INPUT,
             BridgeError::Unreachable(_) => exit::UNREACHABLE,
             BridgeError::Interrupted => exit::OK,

@@ -82,7 +82,7 @@ fn run(is_world: bool, c: &Common, tag: &'static str) -> Result<(), BridgeError>
         }
     });
     let wait = Duration::from_secs_f64(c.wait);
-    let session = c.zenoh.open()?;
+    let session = c.zenoh.open(wait)?;
     log(&format!(
         "Zenoh session {} ({})",
         session.zid(),

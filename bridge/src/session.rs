@@ -69,11 +69,21 @@ pub enum SessionError {
     },
     #[error("cannot open the Zenoh session: {0} (is the --listen endpoint's address this host's and its port free?)")]
     Open(String),
+    #[error(
+        "cannot reach {endpoints} within {secs:.0} s: start `bridge world --run <run> --listen …` \
+         on the world's host, and check the address, the port and the firewall (Zenoh: {detail})"
+    )]
+    Unreachable {
+        endpoints: String,
+        secs: f64,
+        detail: String,
+    },
 }
 
 impl ZenohOptions {
-    /// The Zenoh configuration these options say.
-    pub fn config(&self) -> Result<zenoh::Config, SessionError> {
+    /// The Zenoh configuration these options say; `wait`: how long the
+    /// first connection to the --connect endpoints may take.
+    pub fn config(&self, wait: Duration) -> Result<zenoh::Config, SessionError> {
         let mut c = match &self.zenoh_config {
             Some(p) => zenoh::Config::from_file(p).map_err(|e| SessionError::ConfigFile {
                 path: p.display().to_string(),
@@ -96,10 +106,12 @@ impl ZenohOptions {
         }
         if !self.connect.is_empty() {
             set("connect/endpoints", json(&self.connect))?;
-            // open at once and keep trying in the background: the bridge
-            // says itself what it waits for, and for how long
-            set("connect/timeout_ms", "0".into())?;
-            set("connect/exit_on_failure", "false".into())?;
+            // the first connection: tried again and again for up to `wait`
+            // (with a timeout of 0 a first try that found nobody listening
+            // was never tried again), then a clear error; a connection
+            // lost later is re-made by Zenoh for as long as it takes
+            set("connect/timeout_ms", wait.as_millis().max(1).to_string())?;
+            set("connect/exit_on_failure", "true".into())?;
             set(
                 "connect/retry",
                 "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }".into(),
@@ -110,11 +122,20 @@ impl ZenohOptions {
         Ok(c)
     }
 
-    /// Opens the session.
-    pub fn open(&self) -> Result<zenoh::Session, SessionError> {
-        zenoh::open(self.config()?)
-            .wait()
-            .map_err(|e| SessionError::Open(e.to_string()))
+    /// Opens the session, connected to the --connect endpoints (waiting up
+    /// to `wait` for them).
+    pub fn open(&self, wait: Duration) -> Result<zenoh::Session, SessionError> {
+        zenoh::open(self.config(wait)?).wait().map_err(|e| {
+            if self.connect.is_empty() {
+                SessionError::Open(e.to_string())
+            } else {
+                SessionError::Unreachable {
+                    endpoints: self.connect.join(", "),
+                    secs: wait.as_secs_f64(),
+                    detail: e.to_string(),
+                }
+            }
+        })
     }
 
     /// The endpoints, in words, for messages.
@@ -162,12 +183,17 @@ mod tests {
         o.mode = Mode::Client;
         o.connect = vec!["tcp/10.1.2.3:7447".into()];
         o.lease_ms = 2500;
-        let c = o.config().unwrap();
+        let c = o.config(Duration::from_secs(3)).unwrap();
         let get = |k: &str| c.get_json(k).unwrap();
         assert_eq!(get("mode"), "\"client\"");
         assert_eq!(get("connect/endpoints"), "[\"tcp/10.1.2.3:7447\"]");
         assert_eq!(get("transport/link/tx/lease"), "2500");
         assert_eq!(get("scouting/multicast/enabled"), "false");
+        assert_eq!(
+            get("connect/timeout_ms"),
+            "3000",
+            "the first connection gets the wait"
+        );
         assert!(o.describe().contains("connecting to tcp/10.1.2.3:7447"));
     }
 
@@ -175,12 +201,12 @@ mod tests {
     fn a_bad_endpoint_is_refused_with_its_key() {
         let mut o = opts();
         o.listen = vec!["nonsense".into()];
-        let e = o.config().unwrap_err().to_string();
+        let e = o.config(Duration::from_secs(1)).unwrap_err().to_string();
         assert!(e.contains("listen/endpoints"), "{e}");
         let mut o = opts();
         o.zenoh_config = Some("/nonexistent/zenoh.json5".into());
         assert!(o
-            .config()
+            .config(Duration::from_secs(1))
             .unwrap_err()
             .to_string()
             .contains("/nonexistent/zenoh.json5"));

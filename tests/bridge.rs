@@ -132,6 +132,19 @@ fn events_so_far(out: &Path) -> Vec<(String, u32, String)> {
         .collect()
 }
 
+/// Does `act`, then waits (at most 40 s) until each of `ids` has had an
+/// event `kind` whose detail contains `detail` after it (`what`: the
+/// expectation, for the message).
+fn after(out: &Path, act: impl FnOnce(), (kind, detail): (&str, &str), ids: &[u32], what: &str) {
+    let mark = events_so_far(out).len();
+    act();
+    assert!(
+        wait_events(out, kind, detail, ids, mark, 40),
+        "not {what} ({kind} \"{detail}\" of {ids:?}): {:?}",
+        comings_and_goings(out)
+    );
+}
+
 /// Waits (at most `secs`) until each of `ids` has had an event `kind`
 /// whose detail contains `detail`, counting only events after the first
 /// `skip` of the file; true when they all did.
@@ -288,67 +301,63 @@ fn faults_across_hosts_lose_the_remote_robots_and_bring_them_back() {
     );
     let lost = "agent_lost";
     let back = "agent_rejoined";
-    // a remote agent killed: its host's bridge sees its pid gone
-    procs.kill("remote-6", libc::SIGKILL);
-    assert!(
-        wait_events(&s.out, lost, "on its host", &[6], 0, 20),
-        "robot 6 not lost: {:?}",
-        comings_and_goings(&s.out)
+    let out = &s.out;
+    // a remote agent killed: its host's bridge sees its pid gone …
+    let kill = |procs: &mut Procs, label: &str| procs.kill(label, libc::SIGKILL);
+    after(
+        out,
+        || kill(&mut procs, "remote-6"),
+        (lost, "on its host"),
+        &[6],
+        "robot 6 lost",
     );
-    let mark = events_so_far(&s.out).len();
-    start_remote_agent(&mut procs, &host, &s.run, 6, "remote-6-again");
-    assert!(
-        wait_events(&s.out, back, "", &[6], mark, 30),
-        "robot 6 did not rejoin: {:?}",
-        comings_and_goings(&s.out)
-    );
+    // … and a restarted one takes its robot back
+    let again = || start_remote_agent(&mut procs, &host, &s.run, 6, "remote-6-again");
+    after(out, again, (back, ""), &[6], "robot 6 back");
     // the second host's bridge killed: all its robots are lost …
-    let mark = events_so_far(&s.out).len();
-    procs.kill("bridge-remote", libc::SIGKILL);
-    assert!(
-        wait_events(&s.out, lost, "unreachable", &remote, mark, 20),
-        "the remote robots were not lost with their bridge: {:?}",
-        comings_and_goings(&s.out)
+    let gone = (lost, "unreachable");
+    after(
+        out,
+        || kill(&mut procs, "bridge-remote"),
+        gone,
+        &remote,
+        "lost with their bridge",
     );
     // … and a restarted one brings them back (their agents waited for it)
-    let mark = events_so_far(&s.out).len();
-    start_remote_bridge(&mut procs, &host, &s.run, "bridge-remote-again", "peer");
-    assert!(
-        wait_events(&s.out, back, "", &remote, mark, 40),
-        "the remote robots did not rejoin: {:?}",
-        comings_and_goings(&s.out)
-    );
+    let again = || start_remote_bridge(&mut procs, &host, &s.run, "bridge-remote-again", "peer");
+    after(out, again, (back, ""), &remote, "back with a new bridge");
     // the link between the hosts lost for a few leases, then mended
-    let mark = events_so_far(&s.out).len();
-    host.link(false);
-    let cut = wait_events(&s.out, lost, "unreachable", &remote, mark, 20);
-    let mark2 = events_so_far(&s.out).len();
-    host.link(true);
-    assert!(
-        cut,
-        "the link lost, the remote robots not: {:?}",
-        comings_and_goings(&s.out)
+    after(
+        out,
+        || host.link(false),
+        gone,
+        &remote,
+        "lost with the link",
     );
-    assert!(
-        wait_events(&s.out, back, "", &remote, mark2, 40),
-        "the link mended, the remote robots did not rejoin: {:?}",
-        comings_and_goings(&s.out)
+    after(
+        out,
+        || host.link(true),
+        (back, ""),
+        &remote,
+        "back with the link",
     );
     // the world's own bridge killed: the world sees its pid gone, and a
     // restarted one takes the remote robots back (their agents never knew)
-    let mark = events_so_far(&s.out).len();
-    procs.kill("bridge-world", libc::SIGKILL);
-    assert!(
-        wait_events(&s.out, lost, "controller gone", &remote, mark, 20),
-        "the remote robots were not lost with the world's bridge: {:?}",
-        comings_and_goings(&s.out)
+    let why = (lost, "controller gone");
+    after(
+        out,
+        || kill(&mut procs, "bridge-world"),
+        why,
+        &remote,
+        "lost with the world's bridge",
     );
-    let mark = events_so_far(&s.out).len();
-    start_world_bridge(&mut procs, &host, &s.run, "bridge-world-again", "peer");
-    assert!(
-        wait_events(&s.out, back, "", &remote, mark, 40),
-        "the remote robots did not rejoin through a new world bridge: {:?}",
-        comings_and_goings(&s.out)
+    let again = || start_world_bridge(&mut procs, &host, &s.run, "bridge-world-again", "peer");
+    after(
+        out,
+        again,
+        (back, ""),
+        &remote,
+        "back through a new world bridge",
     );
     // the local robots were never lost
     let ev = comings_and_goings(&s.out);

@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # A second host on this machine, for trying (and testing) the bridge: a
 # network namespace joined to this one by a veth pair, and a private mount
-# namespace with its own /dev/shm and /tmp (so its iceoryx2 and run registry
-# are its own, as on another computer). Needs root (or CAP_SYS_ADMIN and
-# CAP_NET_ADMIN), iproute2, unshare and nsenter.
+# namespace with its own /dev/shm, /tmp/iceoryx2 and /tmp/flocksim (its
+# iceoryx2 and run registry are its own, as on another computer; the rest of
+# the file system, /tmp included, is shared, so that binaries, scenarios and
+# output folders anywhere are seen from both). Needs root (or CAP_SYS_ADMIN
+# and CAP_NET_ADMIN), iproute2, unshare and nsenter.
 #
 #   scripts/emulate-host.sh up <name>          make it; prints "<this host's address> <its address>"
 #   scripts/emulate-host.sh exec <name> <cmd…> run a command there (it replaces this script: same pid)
@@ -70,15 +72,18 @@ up)
     ip netns exec "$ns" ip link set "$vg" up
     ip netns exec "$ns" ip link set lo up
     # the host's "kernel": a process that holds the private mount namespace
-    # (its own tmpfs on /dev/shm and /tmp); commands join it with nsenter
+    # (its own tmpfs on /dev/shm and on iceoryx2's and the registry's
+    # folders; not on all of /tmp, where a clone of the project, its
+    # binaries and a test's folders may be); commands join it with nsenter
+    mkdir -p /tmp/iceoryx2 /tmp/flocksim
     ip netns exec "$ns" unshare --mount --propagation private sh -c \
-        'mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp && exec sleep infinity' \
+        'mount -t tmpfs none /dev/shm && mount -t tmpfs none /tmp/iceoryx2 && mount -t tmpfs none /tmp/flocksim && exec sleep infinity' \
         </dev/null >/dev/null 2>&1 &
     echo $! >"$dir/pid"
     echo "$here $there" >"$dir/addr"
     # until the mounts are there
     for _ in $(seq 100); do
-        if nsenter -t "$(cat "$dir/pid")" -m sh -c 'mountpoint -q /dev/shm && mountpoint -q /tmp' 2>/dev/null; then
+        if nsenter -t "$(cat "$dir/pid")" -m sh -c 'mountpoint -q /dev/shm && mountpoint -q /tmp/iceoryx2 && mountpoint -q /tmp/flocksim' 2>/dev/null; then
             break
         fi
         sleep 0.02

@@ -20,8 +20,7 @@ const PORT: u16 = 7447;
 struct Split<'a> {
     /// The robots whose agents run on the second host.
     remote: &'a [u32],
-    /// The leader process runs there too, with this scenario file (one the
-    /// second host can read: its /tmp is its own).
+    /// The leader process runs there too, with this scenario file.
     remote_leader: Option<&'a Path>,
     /// Zenoh's modes of the world's bridge and of the remote one.
     modes: [&'a str; 2],
@@ -168,7 +167,7 @@ fn lockstep_ch7_with_half_the_agents_and_the_leader_on_a_second_host_equals_in_p
     let s = Setup::new("bridge-lockstep", "thesis-ch7.toml", 20.0);
     let mut procs = Procs::default();
     // half the agents and the leader on the second host (the shipped
-    // scenario is the 20 s one; the second host reads it from this disk)
+    // scenario is the 20 s one)
     let shipped = scenario("thesis-ch7.toml");
     let split = Split {
         remote: &[6, 7, 8, 9, 10],

@@ -1,6 +1,7 @@
 //! A second host on this machine for the bridge's tests
 //! (`scripts/emulate-host.sh`): a network namespace behind a veth pair and
-//! a private mount namespace (its own /dev/shm and /tmp). Removed on drop,
+//! a private mount namespace (its own /dev/shm, /tmp/iceoryx2 and
+//! /tmp/flocksim; the rest of the files shared). Removed on drop,
 //! with everything running in it.
 
 use crate::workspace;
@@ -76,7 +77,7 @@ impl EmulatedHost {
         assert!(st.success());
     }
 
-    /// The files under `dir` on the emulated host (its own /dev/shm, /tmp).
+    /// The files under `dir` on the emulated host (its own /dev/shm).
     pub fn files(&self, dir: &str) -> Vec<String> {
         let out = Command::new(script())
             .args(["exec", &self.name, "find", dir, "-type", "f"])

@@ -423,21 +423,23 @@ fn a_remote_bridge_that_cannot_reach_the_world_says_so() {
 
 #[test]
 fn a_second_world_side_bridge_of_a_run_is_refused() {
+    let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let run = unique_run("twobridges");
     let mut procs = Procs::default();
     // the first waits for its world (there is none): it holds the run
     procs.spawn(
         "first",
-        Command::new(&bins().bridge).args([
-            "world",
-            "--run",
-            &run,
-            "--quiet",
-            "--wait",
-            "30",
-            "--listen",
-            "tcp/127.0.0.1:0",
-        ]),
+        Command::new(&bins().bridge)
+            .args([
+                "world",
+                "--run",
+                &run,
+                "--wait",
+                "120",
+                "--listen",
+                "tcp/127.0.0.1:0",
+            ])
+            .stderr(std::process::Stdio::piped()),
     );
     let second = || {
         Command::new(&bins().bridge)
@@ -465,10 +467,15 @@ fn a_second_world_side_bridge_of_a_run_is_refused() {
         out.status.code() == Some(flock_transport::exit::BAD_INPUT)
             && last.contains("already running on this host")
     });
-    assert!(
-        refused,
-        "a second bridge of run {run} was not refused: {last}"
-    );
+    if !refused {
+        let first = procs.get("first").try_wait().ok().flatten();
+        procs.kill("first", libc::SIGTERM);
+        let _ = procs.wait("first", Duration::from_secs(10));
+        panic!(
+            "a second bridge of run {run} was not refused: {last}\nthe first (exit {first:?}) said: {}",
+            procs.stderr_of("first")
+        );
+    }
     procs.kill("first", libc::SIGTERM);
     assert!(
         procs.wait("first", Duration::from_secs(10)).is_some(),

@@ -425,6 +425,8 @@ fn a_remote_bridge_that_cannot_reach_the_world_says_so() {
 fn a_second_world_side_bridge_of_a_run_is_refused() {
     let _g = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let run = unique_run("twobridges");
+    let dir = TempDir::new("twobridges");
+    let log = dir.path().join("first.log");
     let mut procs = Procs::default();
     // the first waits for its world (there is none): it holds the run
     procs.spawn(
@@ -439,7 +441,16 @@ fn a_second_world_side_bridge_of_a_run_is_refused() {
                 "--listen",
                 "tcp/127.0.0.1:0",
             ])
-            .stderr(std::process::Stdio::piped()),
+            .stderr(std::fs::File::create(&log).unwrap()),
+    );
+    // it says so once it holds it (a second started before that would win)
+    let said = |what: &str| std::fs::read_to_string(&log).is_ok_and(|t| t.contains(what));
+    assert!(
+        wait_until(Duration::from_secs(60), || said(
+            "waiting for the world of run"
+        )),
+        "the first bridge did not start: {:?}",
+        std::fs::read_to_string(&log)
     );
     let second = || {
         Command::new(&bins().bridge)
@@ -455,27 +466,14 @@ fn a_second_world_side_bridge_of_a_run_is_refused() {
             .output()
             .expect("bridge runs")
     };
-    // (the first may still be starting: its lock comes with its session)
-    let mut last = String::new();
-    let refused = wait_until(Duration::from_secs(20), || {
-        let out = second();
-        last = format!(
-            "{:?}: {}",
-            out.status.code(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out.status.code() == Some(flock_transport::exit::BAD_INPUT)
-            && last.contains("already running on this host")
-    });
-    if !refused {
-        let first = procs.get("first").try_wait().ok().flatten();
-        procs.kill("first", libc::SIGTERM);
-        let _ = procs.wait("first", Duration::from_secs(10));
-        panic!(
-            "a second bridge of run {run} was not refused: {last}\nthe first (exit {first:?}) said: {}",
-            procs.stderr_of("first")
-        );
-    }
+    let out = second();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(flock_transport::exit::BAD_INPUT),
+        "{err}"
+    );
+    assert!(err.contains("already running on this host"), "{err}");
     procs.kill("first", libc::SIGTERM);
     assert!(
         procs.wait("first", Duration::from_secs(10)).is_some(),

@@ -134,6 +134,10 @@ impl WorldSide {
         log: Log,
     ) -> Result<Self, BridgeError> {
         let only = one_per_run(run)?;
+        log(&format!(
+            "waiting for the world of run `{run}` (up to {:.0} s)",
+            wait.as_secs_f64()
+        ));
         let world = registry::wait_for_world(run, wait, &signal::requested)?;
         Ok(Self {
             run: run.clone(),

@@ -48,6 +48,14 @@ pub enum BridgeError {
     },
 }
 
+/// A Zenoh error of doing `what` (for `map_err`).
+pub(crate) fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> BridgeError {
+    move |e| BridgeError::Zenoh {
+        what,
+        detail: e.to_string(),
+    }
+}
+
 impl BridgeError {
     fn os(what: &'static str) -> impl FnOnce(std::io::Error) -> Self {
         move |source| BridgeError::Os { what, source }

@@ -14,7 +14,7 @@ use crate::frame::{self, Outbound, Upstream};
 use crate::inbox::Inbox;
 use crate::keys;
 use crate::run_info::RunInfo;
-use crate::{BridgeError, Log};
+use crate::{zerr, BridgeError, Log};
 use flock::body::Body;
 use flock_transport::msg::{gone, monotonic_ns, TorqueMsg, HELLO_STEP, LEADER_ID};
 use flock_transport::ports::WorldPorts;
@@ -133,12 +133,6 @@ impl RemoteSide {
     /// The run's keys this side listens to, and its torque publishers (one
     /// per robot, in the run's order).
     fn open_keys(&self) -> Result<Keys, BridgeError> {
-        let z = |what: &'static str| {
-            move |e: zenoh::Error| BridgeError::Zenoh {
-                what,
-                detail: e.to_string(),
-            }
-        };
         let run = &self.run;
         let inbox = self.inbox.clone();
         let nbhds = self
@@ -155,7 +149,7 @@ impl RemoteSide {
                 }
             })
             .wait()
-            .map_err(z("subscribing to the neighbourhoods"))?;
+            .map_err(zerr("subscribing to the neighbourhoods"))?;
         let inbox = self.inbox.clone();
         let world = self
             .session
@@ -164,14 +158,14 @@ impl RemoteSide {
             .history(true)
             .callback(move |s| inbox.push(Inbound::WorldBridge(s.kind() == SampleKind::Put)))
             .wait()
-            .map_err(z("watching the world's bridge"))?;
+            .map_err(zerr("watching the world's bridge"))?;
         let inbox = self.inbox.clone();
         let end = self
             .session
             .declare_subscriber(keys::end(run))
             .callback(move |_| inbox.push(Inbound::End))
             .wait()
-            .map_err(z("watching for the end of the run"))?;
+            .map_err(zerr("watching for the end of the run"))?;
         let torques = self
             .info
             .robots
@@ -182,7 +176,7 @@ impl RemoteSide {
                     .congestion_control(zenoh::qos::CongestionControl::Block)
                     .express(true)
                     .wait()
-                    .map_err(z("declaring a torque publisher"))
+                    .map_err(zerr("declaring a torque publisher"))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let mut subscribers = vec![nbhds, world, end];
@@ -352,10 +346,7 @@ impl RemoteSide {
                 .liveliness()
                 .declare_token(keys::agent(&self.run, id, &self.zid))
                 .wait()
-                .map_err(|e| BridgeError::Zenoh {
-                    what: "announcing an agent",
-                    detail: e.to_string(),
-                })?;
+                .map_err(zerr("announcing an agent"))?;
             r.token = Some(t);
             (self.log)(&format!("robot {id}: agent pid {pid} here, announced"));
         }
@@ -402,10 +393,7 @@ fn ask_run_info(
             .get(keys::world(run))
             .timeout(Duration::from_millis(500))
             .wait()
-            .map_err(|e| BridgeError::Zenoh {
-                what: "asking for the run",
-                detail: e.to_string(),
-            })?;
+            .map_err(zerr("asking for the run"))?;
         while let Ok(reply) = replies.recv() {
             if let Ok(sample) = reply.result() {
                 let text = sample

@@ -15,7 +15,7 @@ use crate::frame::{self, Outbound, Upstream};
 use crate::inbox::Inbox;
 use crate::keys;
 use crate::run_info::RunInfo;
-use crate::{BridgeError, Log};
+use crate::{zerr, BridgeError, Log};
 use flock::body::Body;
 use flock_transport::msg::{gone, monotonic_ns, TorqueMsg, GONE_STEP, HELLO_STEP};
 use flock_transport::ports::AgentPorts;
@@ -71,14 +71,6 @@ struct Keys {
     _queryable: zenoh::query::Queryable<()>,
     _token: zenoh::liveliness::LivelinessToken,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
-}
-
-/// A Zenoh error of doing `what`.
-pub(crate) fn zerr(what: &'static str) -> impl Fn(zenoh::Error) -> BridgeError {
-    move |e| BridgeError::Zenoh {
-        what,
-        detail: e.to_string(),
-    }
 }
 
 /// How often the world's liveness is looked at.
@@ -312,10 +304,7 @@ impl WorldSide {
         c.nbhd_pub
             .put(buf.as_slice())
             .wait()
-            .map_err(|e| BridgeError::Zenoh {
-                what: "sending a neighbourhood",
-                detail: e.to_string(),
-            })
+            .map_err(zerr("sending a neighbourhood"))
     }
 
     fn inbound(&mut self, m: Inbound) -> Result<(), BridgeError> {
@@ -383,10 +372,7 @@ impl WorldSide {
                     .congestion_control(zenoh::qos::CongestionControl::Block)
                     .express(true)
                     .wait()
-                    .map_err(|e| BridgeError::Zenoh {
-                        what: "declaring a neighbourhood publisher",
-                        detail: e.to_string(),
-                    })?;
+                    .map_err(zerr("declaring a neighbourhood publisher"))?;
                 ports.send_hello()?;
                 // a wake-up before the first wait would be missed otherwise
                 ports.wait_wake(Duration::ZERO)?;

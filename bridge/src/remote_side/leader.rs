@@ -5,8 +5,7 @@
 use super::{Inbound, RemoteSide};
 use crate::frame::{self, Upstream};
 use crate::keys;
-use crate::world_side::zerr;
-use crate::BridgeError;
+use crate::{zerr, BridgeError};
 use flock_transport::msg::{gone, LeaderMsg, HELLO_STEP};
 use flock_transport::registry::pid_alive;
 use zenoh::pubsub::Publisher;

@@ -3,10 +3,10 @@
 //! world's requests to it and its states back, and tells the world when it
 //! is gone (a leader message of step `GONE_STEP`).
 
-use super::{zerr, Inbound, WorldSide};
+use super::{Inbound, WorldSide};
 use crate::frame::{self, Upstream};
 use crate::keys;
-use crate::BridgeError;
+use crate::{zerr, BridgeError};
 use flock_transport::msg::{gone, monotonic_ns, LeaderMsg, GONE_STEP, LEADER_ID};
 use flock_transport::ports::LeaderPorts;
 use flock_transport::registry::own_pid;

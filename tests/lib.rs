@@ -514,6 +514,16 @@ pub fn events(out: &Path) -> Vec<(u64, String, String, String)> {
         .collect()
 }
 
+/// The lines of `dir`/`file` after its header.
+pub fn data_rows(dir: &Path, file: &str) -> Vec<String> {
+    std::fs::read_to_string(dir.join(file))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.join(file).display()))
+        .lines()
+        .skip(1)
+        .map(String::from)
+        .collect()
+}
+
 /// Rows of a CSV file, each whole.
 pub fn whole_rows(path: &Path) -> Vec<csv::StringRecord> {
     let mut rd = csv::Reader::from_path(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -696,15 +706,7 @@ pub fn assert_matches_in_process(
     // row differs from that step on, or not at all)
     let leader_misses = s["processes"]["leader_misses"].as_u64().unwrap();
     let first_leader_diff = if mp.join("leader.csv").exists() {
-        let rows = |d: &std::path::Path| -> Vec<String> {
-            std::fs::read_to_string(d.join("leader.csv"))
-                .unwrap()
-                .lines()
-                .skip(1)
-                .map(String::from)
-                .collect()
-        };
-        let (a, b) = (rows(mp), rows(&ip));
+        let (a, b) = (data_rows(mp, "leader.csv"), data_rows(&ip, "leader.csv"));
         assert_eq!(a.len(), b.len());
         a.iter().zip(&b).position(|(x, y)| x != y)
     } else {

@@ -86,15 +86,7 @@ fn realtime_ch7_runs_in_real_time_and_reports_its_misses() {
     std::fs::create_dir_all(&ip).unwrap();
     in_process(&scenario("thesis-ch7.toml"), &ip);
     let first_event = events(&out).iter().map(|e| e.0).min();
-    let leader_rows = |d: &std::path::Path| -> Vec<String> {
-        std::fs::read_to_string(d.join("leader.csv"))
-            .unwrap()
-            .lines()
-            .skip(1)
-            .map(String::from)
-            .collect()
-    };
-    let (lr, li) = (leader_rows(&out), leader_rows(&ip));
+    let (lr, li) = (data_rows(&out, "leader.csv"), data_rows(&ip, "leader.csv"));
     assert_eq!(lr.len(), 2001);
     let first_leader_diff = lr
         .iter()
